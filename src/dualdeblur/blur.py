@@ -1,0 +1,397 @@
+"""The depth-aware blur operator of one lens (Eqs. 2-5).
+
+A blurred image is the MDF-weighted sum of the sharp image warped to each pose
+(Eq. 3)::
+
+    B = sum_p w_p W_p(I)          W_p(I)(y) = I(s_p(y))
+
+where ``s_p(y)`` is the inverse of the Eq. 4 mapping at pose ``p``
+(:func:`dualdeblur.geometry.unmap_pixels`, with the depth at the target pixel
+``y``) and ``I(s)`` is bilinear interpolation with replicated borders.
+
+Conventions
+-----------
+* Images are float32, ``(H, W)`` or ``(H, W, C)``; pixel ``(x, y)`` is
+  ``image[y, x]``.
+* ``W_p`` is a **backward** warp: the value at target pixel ``y`` is read from
+  the sharp image at ``s_p(y)``. It moves image content *forward* by Eq. 4: a
+  point at ``x`` appears at ``map_pixels(x)``.
+* The adjoint ``W_p^T`` scatters each target value back onto the four pixels
+  around ``s_p(y)`` with the same bilinear weights, so ``forward`` and
+  ``adjoint`` are exact transposes of one matrix (dot-test to float precision).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from .camera import Lens, check_image_matches
+from .geometry import lens_cor, map_pixels, pose_projections, unmap_pixels
+
+__all__ = ["LensBlur", "bilinear_sample", "bilinear_splat"]
+
+
+# --------------------------------------------------------------------------- helpers
+def _stencil(mx: np.ndarray, my: np.ndarray, height: int, width: int):
+    """Flat indices and weights of the 4 bilinear neighbours (replicated border).
+
+    Parameters
+    ----------
+    mx, my : (M,) float arrays, pixels
+        Sample positions.
+
+    Returns
+    -------
+    idx : (4, M) int64, flat indices into an ``(H, W)`` image
+    wts : (4, M) float32 bilinear weights (sum to 1 per sample)
+    """
+    x0f = np.floor(mx)
+    y0f = np.floor(my)
+    fx = (mx - x0f).astype(np.float32)
+    fy = (my - y0f).astype(np.float32)
+    # clip before casting so that far-away samples cannot overflow int
+    x0 = np.clip(x0f, -1, width).astype(np.int64)
+    y0 = np.clip(y0f, -1, height).astype(np.int64)
+    xa = np.clip(x0, 0, width - 1)
+    xb = np.clip(x0 + 1, 0, width - 1)
+    ya = np.clip(y0, 0, height - 1) * width
+    yb = np.clip(y0 + 1, 0, height - 1) * width
+    idx = np.stack([ya + xa, ya + xb, yb + xa, yb + xb])
+    gx, gy = 1.0 - fx, 1.0 - fy
+    wts = np.stack([gx * gy, fx * gy, gx * fy, fx * fy])
+    return idx, wts
+
+
+def bilinear_sample(image: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Bilinear samples of an image at sub-pixel points (replicated border).
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) ndarray
+    points : (..., 2) array_like, pixels ``(x, y)``
+
+    Returns
+    -------
+    (...,) or (..., C) float32 ndarray
+    """
+    img = np.asarray(image, dtype=np.float32)
+    h, w = img.shape[:2]
+    pts = np.asarray(points, dtype=np.float64)
+    lead = pts.shape[:-1]
+    idx, wts = _stencil(pts[..., 0].ravel(), pts[..., 1].ravel(), h, w)
+    flat = img.reshape(h * w, -1)
+    out = np.einsum("km,kmc->mc", wts, flat[idx])
+    return out.reshape(lead + img.shape[2:])
+
+
+def bilinear_splat(values: np.ndarray, points: np.ndarray, shape) -> np.ndarray:
+    """Adjoint of :func:`bilinear_sample`: splat values at points onto a grid.
+
+    Parameters
+    ----------
+    values : (M,) or (M, C) array_like
+    points : (M, 2) array_like, pixels ``(x, y)``
+    shape : (H, W) tuple
+
+    Returns
+    -------
+    (H, W) or (H, W, C) float32 ndarray
+    """
+    h, w = shape
+    v = np.asarray(values, dtype=np.float64)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    idx, wts = _stencil(pts[:, 0], pts[:, 1], h, w)
+    flat_idx = idx.ravel()
+    vv = v.reshape(pts.shape[0], -1)
+    out = np.empty((h * w, vv.shape[1]), np.float64)
+    for c in range(vv.shape[1]):
+        out[:, c] = np.bincount(flat_idx, weights=(wts * vv[:, c]).ravel(), minlength=h * w)
+    return out.reshape((h, w) + v.shape[1:]).astype(np.float32)
+
+
+def _check_depth(depth, lens: Lens) -> np.ndarray:
+    d = np.asarray(depth, dtype=np.float32)
+    if d.ndim != 2:
+        raise ValueError(f"depth must be a 2-D (H, W) map in metres, got shape {d.shape}")
+    if d.shape != lens.shape:
+        raise ValueError(
+            f"depth map is {d.shape[1]}x{d.shape[0]} but the {lens.name} lens is "
+            f"{lens.width}x{lens.height}; resample the depth to the lens's image size"
+        )
+    if np.any(np.isnan(d)) or np.any(d <= 0):
+        raise ValueError(
+            "depth must be > 0 metres everywhere (inf allowed); it has NaN or <= 0 values: "
+            "fill unknown depth first (dualdeblur.data.fill_depth)"
+        )
+    return d
+
+
+# --------------------------------------------------------------------------- operator
+@dataclass(frozen=True, eq=False)
+class LensBlur:
+    """Depth-aware, spatially varying blur of one lens (Eq. 3 with Eq. 4).
+
+    Parameters
+    ----------
+    lens : Lens
+        Intrinsics and image size.
+    depth : (H, W) float32 ndarray, metres
+        Depth of every pixel of the lens's image (> 0, ``inf`` allowed).
+    poses : (N, 3) ndarray, radians
+        Rotation vectors of the pose grid.
+    mdf : (N,) ndarray
+        Motion density function: non-negative weight of each pose.
+    cor : (3,) ndarray, metres
+        Centre of rotation **in this lens's frame**, ``l_c + l_b``
+        (:meth:`from_rig` computes it).
+
+    Notes
+    -----
+    Forward: ``B = sum_p w_p W_p I``, one ``cv2.remap`` per active pose
+    (``w_p > 0``) over cached float maps ``s_p``. Adjoint:
+    ``A^T G = sum_p w_p W_p^T G``, a bilinear scatter (``numpy.bincount``)
+    with the same weights, so ``<B x, y> = <x, B^T y>`` exactly.
+
+    The operator never changes once made; :meth:`with_mdf` returns a new one
+    that shares the cached warp maps (they depend on depth, poses and COR
+    only). Memory for the cache: ``8 * H * W`` bytes per pose used.
+    """
+
+    lens: Lens
+    depth: np.ndarray
+    poses: np.ndarray
+    mdf: np.ndarray
+    cor: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    cache_maps: bool = True
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self):
+        if not isinstance(self.lens, Lens):
+            raise TypeError(f"lens must be a dualdeblur.camera.Lens, got {type(self.lens)}")
+        object.__setattr__(self, "depth", _check_depth(self.depth, self.lens))
+        poses = np.asarray(self.poses, dtype=np.float64)
+        if poses.ndim != 2 or poses.shape[1] != 3:
+            raise ValueError(f"poses must be (N, 3) rotation vectors, got shape {poses.shape}")
+        mdf = np.asarray(self.mdf, dtype=np.float64).reshape(-1)
+        if mdf.shape[0] != poses.shape[0]:
+            raise ValueError(
+                f"mdf has {mdf.shape[0]} weights but there are {poses.shape[0]} poses"
+            )
+        if not np.all(np.isfinite(mdf)) or np.any(mdf < 0):
+            raise ValueError("mdf must be finite and non-negative")
+        cor = np.asarray(self.cor, dtype=np.float64).reshape(3)
+        object.__setattr__(self, "poses", poses)
+        object.__setattr__(self, "mdf", mdf)
+        object.__setattr__(self, "cor", cor)
+        if "inv_depth" not in self._cache:
+            self._cache["inv_depth"] = (1.0 / self.depth).astype(np.float32)
+
+    # ----------------------------------------------------------- construction
+    @classmethod
+    def from_rig(cls, rig, which: str, depth, poses, mdf, **kwargs) -> LensBlur:
+        """Operator of the ``"narrow"`` or ``"wide"`` lens of a rig.
+
+        The COR in the lens frame is ``rig.cor + baseline`` for the narrow
+        lens and ``rig.cor`` for the wide (reference) lens.
+        """
+        lens = rig.lens(which)
+        cor = lens_cor(rig.cor, rig.lens_baseline(which))
+        return cls(lens, depth, poses, mdf, cor, **kwargs)
+
+    def with_mdf(self, mdf) -> LensBlur:
+        """The same operator with another MDF (shares the warp-map cache)."""
+        return LensBlur(
+            self.lens, self.depth, self.poses, mdf, self.cor, self.cache_maps, self._cache
+        )
+
+    # ----------------------------------------------------------- properties
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(H, W)`` image shape."""
+        return self.lens.shape
+
+    @property
+    def active(self) -> np.ndarray:
+        """Indices of the poses with non-zero weight."""
+        return np.flatnonzero(self.mdf > 0)
+
+    # ----------------------------------------------------------- warp maps
+    def sample_points(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Backward-warp maps ``s_i`` of pose ``i``: ``(map_x, map_y)``, (H, W) float32."""
+        key = ("map", int(i))
+        if key in self._cache:
+            return self._cache[key]
+        h, w = self.shape
+        P = pose_projections(self.lens.K, self.poses[i], self.cor, inverse=True)[0]
+        P = P.astype(np.float32)
+        xs = np.arange(w, dtype=np.float32)[None, :]
+        ys = np.arange(h, dtype=np.float32)[:, None]
+        q = self._cache["inv_depth"]
+        den = P[2, 0] * xs + P[2, 1] * ys + P[2, 2] + P[2, 3] * q
+        mx = (P[0, 0] * xs + P[0, 1] * ys + P[0, 2] + P[0, 3] * q) / den
+        my = (P[1, 0] * xs + P[1, 1] * ys + P[1, 2] + P[1, 3] * q) / den
+        maps = (np.ascontiguousarray(mx, np.float32), np.ascontiguousarray(my, np.float32))
+        if self.cache_maps:
+            self._cache[key] = maps
+        return maps
+
+    def _check_image(self, image, what="image") -> np.ndarray:
+        img = np.asarray(image)
+        if img.ndim not in (2, 3):
+            raise ValueError(f"{what} must be (H, W) or (H, W, C), got shape {img.shape}")
+        check_image_matches(self.lens, img.shape, what)
+        return np.ascontiguousarray(img, dtype=np.float32)
+
+    # ----------------------------------------------------------- operator
+    def warp(self, image, i: int) -> np.ndarray:
+        """``W_i I``: the sharp image seen at pose ``i`` (same shape as input)."""
+        img = self._check_image(image)
+        mx, my = self.sample_points(i)
+        out = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return out.reshape(img.shape)
+
+    def forward(self, image) -> np.ndarray:
+        """Blur a sharp image: ``sum_p w_p W_p I``.
+
+        Parameters
+        ----------
+        image : (H, W) or (H, W, C) float ndarray
+
+        Returns
+        -------
+        float32 ndarray, same shape.
+        """
+        img = self._check_image(image)
+        work = img
+        if img.ndim == 3 and img.shape[2] == 3:
+            # OpenCV's remap is markedly faster on 4 interleaved channels than on 3
+            work = np.concatenate([img, np.zeros(img.shape[:2] + (1,), np.float32)], axis=2)
+        acc = np.zeros(work.shape, np.float32)
+        tmp = np.empty(work.shape, np.float32)
+        for i in self.active:
+            mx, my = self.sample_points(i)
+            cv2.remap(work, mx, my, cv2.INTER_LINEAR, dst=tmp, borderMode=cv2.BORDER_REPLICATE)
+            cv2.scaleAdd(tmp, float(self.mdf[i]), acc, dst=acc)
+        if work is not img:
+            acc = np.ascontiguousarray(acc[..., :3])
+        return acc.reshape(img.shape)
+
+    __call__ = forward
+
+    def adjoint(self, image) -> np.ndarray:
+        """Adjoint of :meth:`forward`: ``sum_p w_p W_p^T G`` (bilinear scatter).
+
+        Parameters
+        ----------
+        image : (H, W) or (H, W, C) float ndarray
+
+        Returns
+        -------
+        float32 ndarray, same shape.
+        """
+        g = self._check_image(image, "adjoint input")
+        h, w = self.shape
+        flat = g.reshape(h * w, -1).astype(np.float64)
+        acc = np.zeros_like(flat)
+        for i in self.active:
+            mx, my = self.sample_points(i)
+            idx, wts = _stencil(mx.ravel(), my.ravel(), h, w)
+            fi = idx.ravel()
+            for c in range(flat.shape[1]):
+                acc[:, c] += self.mdf[i] * np.bincount(
+                    fi, weights=(wts * flat[:, c]).ravel(), minlength=h * w
+                )
+        return acc.reshape(g.shape).astype(np.float32)
+
+    def normal(self, image) -> np.ndarray:
+        """``A^T A x`` (for conjugate gradients)."""
+        return self.adjoint(self.forward(image))
+
+    # ----------------------------------------------------------- columns of A
+    def warp_stack(self, image, pixels=None) -> np.ndarray:
+        """The per-pose warped images that form the columns of ``A`` (Eq. 5).
+
+        ``A[:, p] = (W_p I)`` restricted to ``pixels``, so that
+        ``A @ mdf == forward(I)[pixels]``.
+
+        Parameters
+        ----------
+        image : (H, W) or (H, W, C) float ndarray
+            Sharp (latent) image.
+        pixels : (M, 2) int array_like ``(x, y)``, or (M,) flat indices, optional
+            Pixels to keep; default all pixels.
+
+        Returns
+        -------
+        (M, N) or (M, C, N) float32 ndarray, one column per pose of the grid.
+        """
+        img = self._check_image(image)
+        h, w = self.shape
+        if pixels is None:
+            flat_idx = np.arange(h * w)
+        else:
+            pix = np.asarray(pixels)
+            if pix.ndim == 2 and pix.shape[1] == 2:
+                px = pix[:, 0].astype(np.int64)
+                py = pix[:, 1].astype(np.int64)
+                if np.any((px < 0) | (px >= w) | (py < 0) | (py >= h)):
+                    raise ValueError(f"pixels must lie inside the {w}x{h} image")
+                flat_idx = py * w + px
+            elif pix.ndim == 1:
+                flat_idx = pix.astype(np.int64)
+                if np.any((flat_idx < 0) | (flat_idx >= h * w)):
+                    raise ValueError(f"flat pixel indices must be in [0, {h * w})")
+            else:
+                raise ValueError(f"pixels must be (M, 2) or (M,), got shape {pix.shape}")
+        xy = np.stack([flat_idx % w, flat_idx // w], axis=1).astype(np.float64)
+        src = unmap_pixels(
+            xy, self.depth.reshape(-1)[flat_idx], self.poses, self.lens.K, self.cor
+        )  # (N, M, 2)
+        samples = bilinear_sample(img, src)  # (N, M) or (N, M, C)
+        return np.ascontiguousarray(np.moveaxis(samples, 0, -1))
+
+    # ----------------------------------------------------------- PSFs
+    def psf(self, pixels, radius: int) -> np.ndarray:
+        """Point-spread functions: the image of a point under the blur.
+
+        A point at integer pixel ``x`` with depth ``Z(x)`` is imaged at
+        ``map_pixels(x, Z(x))`` (Eq. 4) at each pose; the PSF is those
+        positions weighted by the MDF and splatted bilinearly on a
+        ``(2 radius + 1)^2`` patch centred on ``x``.
+
+        Parameters
+        ----------
+        pixels : (M, 2) int array_like, pixels ``(x, y)``
+        radius : int, pixels
+
+        Returns
+        -------
+        (M, 2 radius + 1, 2 radius + 1) float32 ndarray; ``psf[m, r + dy, r + dx]``
+        is the weight landing at ``x + (dx, dy)``. Each sums to ``sum(mdf)``
+        minus what falls outside the patch.
+        """
+        pix = np.asarray(pixels, dtype=np.int64).reshape(-1, 2)
+        h, w = self.shape
+        if np.any((pix[:, 0] < 0) | (pix[:, 0] >= w) | (pix[:, 1] < 0) | (pix[:, 1] >= h)):
+            raise ValueError(f"PSF pixels must lie inside the {w}x{h} image")
+        radius = int(radius)
+        if radius < 0:
+            raise ValueError(f"radius must be >= 0, got {radius}")
+        act = self.active
+        z = self.depth[pix[:, 1], pix[:, 0]]
+        dst = map_pixels(pix.astype(np.float64), z, self.poses[act], self.lens.K, self.cor)
+        size = 2 * radius + 1
+        out = np.zeros((pix.shape[0], size, size), np.float32)
+        for m in range(pix.shape[0]):
+            local = dst[:, m, :] - pix[m] + radius  # (Na, 2), patch coordinates
+            inside = np.all((local > -1) & (local < size), axis=1)
+            if not np.any(inside):
+                continue
+            padded = bilinear_splat(
+                self.mdf[act][inside], local[inside] + 1.0, (size + 2, size + 2)
+            )
+            out[m] = padded[1:-1, 1:-1]
+        return out

@@ -1,0 +1,206 @@
+"""Rotations and the dual-lens pixel mapping (Eq. 4) with its inverse.
+
+All functions are pure, vectorised over poses ``(N, ...)`` and pixels
+``(M, ...)``.
+
+Conventions
+-----------
+* Pixels are ``(x, y)`` = (column, row), OpenCV order; pixel centres at integers.
+* Poses are rotation vectors (axis * angle, radians), ``(N, 3)``; a pose ``R``
+  moves a point ``X`` of the lens frame to ``R (X - c) + c``, ``c`` the centre
+  of rotation in that lens's frame (:func:`lens_cor`).
+* Depth ``Z`` is the z coordinate in metres; ``inf`` is a point at infinity.
+
+The mapping of Eq. 4 (derived in S1a) sends pixel ``x`` of depth ``Z`` to::
+
+    x' ~ K R K^-1 x + (1/Z) K (I - R) (l_c + l_b)
+
+(``~``: equal up to the scale that makes the third coordinate 1). We write it
+as one projective 3x4 matrix per pose acting on ``(x, y, 1, 1/Z)``:
+``P = [K R K^-1 | K (I - R) c]``. With ``c = 0`` it is the homography of a
+normal camera [16] and does not depend on depth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "homography",
+    "lens_cor",
+    "map_pixels",
+    "pixel_grid",
+    "pose_projections",
+    "project_points",
+    "rotation_matrices",
+    "unmap_pixels",
+]
+
+
+def rotation_matrices(poses) -> np.ndarray:
+    """Rotation matrices of rotation vectors.
+
+    Parameters
+    ----------
+    poses : (N, 3) or (3,) array_like, radians
+        Rotation vectors.
+
+    Returns
+    -------
+    (N, 3, 3) float64 ndarray (or (3, 3) for a single pose).
+    """
+    p = np.asarray(poses, dtype=np.float64)
+    if p.shape[-1:] != (3,) or p.ndim not in (1, 2):
+        raise ValueError(f"poses must be (N, 3) rotation vectors, got shape {p.shape}")
+    return Rotation.from_rotvec(p).as_matrix()
+
+
+def lens_cor(cor, baseline=None) -> np.ndarray:
+    """Centre of rotation in a lens's own frame: ``l_c + l_b`` (metres).
+
+    ``baseline`` is ``None`` (or zero) for the wide (reference) lens.
+    """
+    c = np.asarray(cor, dtype=np.float64).reshape(3)
+    if baseline is not None:
+        c = c + np.asarray(baseline, dtype=np.float64).reshape(3)
+    return c
+
+
+def homography(K, poses, K_src=None) -> np.ndarray:
+    """Depth-invariant homographies ``K R K_src^-1`` of a normal camera [16].
+
+    Parameters
+    ----------
+    K : (3, 3) array_like
+        Intrinsics of the destination (and source unless ``K_src`` is given).
+    poses : (N, 3) array_like, radians
+    K_src : (3, 3) array_like, optional
+
+    Returns
+    -------
+    (N, 3, 3) float64 ndarray
+    """
+    K = np.asarray(K, dtype=np.float64)
+    Ks = K if K_src is None else np.asarray(K_src, dtype=np.float64)
+    R = rotation_matrices(np.atleast_2d(poses))
+    return K @ R @ np.linalg.inv(Ks)
+
+
+def pose_projections(K, poses, cor=None, *, inverse=False) -> np.ndarray:
+    """Projective 3x4 matrices of Eq. 4, one per pose.
+
+    Parameters
+    ----------
+    K : (3, 3) array_like
+        Lens intrinsics (pixels).
+    poses : (N, 3) array_like, radians
+    cor : (3,) array_like, metres, optional
+        Centre of rotation in the lens frame (:func:`lens_cor`); ``None`` = 0.
+    inverse : bool
+        If true, the matrices of the inverse motion ``R^T`` about the same
+        centre, i.e. the backward map used to warp an image (see
+        :func:`unmap_pixels`).
+
+    Returns
+    -------
+    (N, 3, 4) float64 ndarray
+        ``[K R K^-1 | K (I - R) c]`` acting on ``(x, y, 1, 1/Z)``.
+    """
+    K = np.asarray(K, dtype=np.float64)
+    R = rotation_matrices(np.atleast_2d(poses))
+    if inverse:
+        R = np.swapaxes(R, 1, 2)
+    c = np.zeros(3) if cor is None else np.asarray(cor, dtype=np.float64).reshape(3)
+    P = np.empty((R.shape[0], 3, 4))
+    P[:, :, :3] = K @ R @ np.linalg.inv(K)
+    P[:, :, 3] = ((np.eye(3) - R) @ c) @ K.T
+    return P
+
+
+def project_points(P, pixels, inv_depth) -> np.ndarray:
+    """Apply projective 3x4 matrices to pixels with inverse depth.
+
+    Parameters
+    ----------
+    P : (N, 3, 4) array_like
+    pixels : (M, 2) array_like, pixels ``(x, y)``
+    inv_depth : (M,) array_like, 1/metres (0 at infinity)
+
+    Returns
+    -------
+    (N, M, 2) float64 ndarray of mapped pixels.
+    """
+    P = np.asarray(P, dtype=np.float64)
+    x = np.asarray(pixels, dtype=np.float64)
+    q = np.asarray(inv_depth, dtype=np.float64).reshape(-1)
+    if x.ndim != 2 or x.shape[1] != 2:
+        raise ValueError(f"pixels must be (M, 2) (x, y) pairs, got shape {x.shape}")
+    if q.shape[0] != x.shape[0]:
+        raise ValueError(f"need one depth per pixel: {x.shape[0]} pixels, {q.shape[0]} depths")
+    h = np.stack([x[:, 0], x[:, 1], np.ones_like(q), q], axis=0)  # (4, M)
+    y = P @ h  # (N, 3, M)
+    out = y[:, :2, :] / y[:, 2:3, :]
+    return np.transpose(out, (0, 2, 1))
+
+
+def _inv_depth(depth, n: int) -> np.ndarray:
+    z = np.asarray(depth, dtype=np.float64).reshape(-1)
+    if z.shape[0] == 1 and n > 1:
+        z = np.full(n, z[0])
+    if np.any(np.isnan(z)) or np.any(z <= 0):
+        raise ValueError("depth must be > 0 metres (inf allowed) at every pixel, got NaN or <= 0")
+    return 1.0 / z
+
+
+def map_pixels(pixels, depth, poses, K, cor=None) -> np.ndarray:
+    """Eq. 4: where pixel ``x`` of depth ``Z`` lands at each pose.
+
+    Parameters
+    ----------
+    pixels : (M, 2) array_like, pixels ``(x, y)``
+    depth : (M,) array_like or float, metres
+        Depth of each pixel (``inf`` allowed).
+    poses : (N, 3) array_like, radians
+    K : (3, 3) array_like
+    cor : (3,) array_like, metres, optional
+        Centre of rotation in this lens's frame, ``l_c + l_b`` (:func:`lens_cor`).
+
+    Returns
+    -------
+    (N, M, 2) float64 ndarray
+    """
+    x = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    return project_points(pose_projections(K, poses, cor), x, _inv_depth(depth, len(x)))
+
+
+def unmap_pixels(pixels, depth_at_target, poses, K, cor=None) -> np.ndarray:
+    """Inverse of Eq. 4: the source pixel that lands on ``x'`` at each pose.
+
+    The exact inverse of ``X' = R (X - c) + c`` is ``X = R^T (X' - c) + c``;
+    projecting needs the depth ``Z'`` of the moved point, which we take from
+    the depth map **at the target pixel** ``x'`` (exact for fronto-parallel
+    planes up to the tiny change of ``Z`` under the rotation; this is the
+    backward warp of DESIGN.md §2).
+
+    Parameters
+    ----------
+    pixels : (M, 2) array_like, target pixels ``(x', y')``
+    depth_at_target : (M,) array_like or float, metres
+    poses : (N, 3) array_like, radians
+    K : (3, 3) array_like
+    cor : (3,) array_like, metres, optional
+
+    Returns
+    -------
+    (N, M, 2) float64 ndarray of source pixels.
+    """
+    x = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    P = pose_projections(K, poses, cor, inverse=True)
+    return project_points(P, x, _inv_depth(depth_at_target, len(x)))
+
+
+def pixel_grid(height: int, width: int) -> np.ndarray:
+    """(H*W, 2) float64 array of all pixel centres ``(x, y)``, row-major."""
+    yy, xx = np.mgrid[0:height, 0:width]
+    return np.stack([xx.ravel(), yy.ravel()], axis=1).astype(np.float64)

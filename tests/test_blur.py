@@ -1,0 +1,164 @@
+import cv2
+import numpy as np
+import pytest
+
+from dualdeblur.blur import LensBlur, bilinear_sample, bilinear_splat
+from dualdeblur.camera import Lens, RigError
+
+
+def _operator(rng, *, n=9, cor=(0.03, 0.08, -0.1), spread=0.04, depth=None, lens=None):
+    lens = lens or Lens(64, 48, 80.0, name="narrow")
+    if depth is None:
+        depth = rng.uniform(0.4, 2.0, lens.shape)
+    poses = rng.normal(0, spread, (n, 3))
+    mdf = rng.random(n)
+    return LensBlur(lens, depth, poses, mdf, np.asarray(cor))
+
+
+def _dot_test(op, shape, dtype, rng):
+    x = rng.random(shape).astype(dtype)
+    y = rng.random(shape).astype(dtype)
+    lhs = np.vdot(op.forward(x).astype(np.float64), y.astype(np.float64))
+    rhs = np.vdot(x.astype(np.float64), op.adjoint(y).astype(np.float64))
+    return abs(lhs - rhs) / abs(lhs)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("shape", [(48, 64), (48, 64, 3)])
+def test_dot_test(dtype, shape):
+    rng = np.random.default_rng(7)
+    # large rotations push samples past the border: the replicated border is covered too
+    op = _operator(rng, spread=0.1)
+    assert _dot_test(op, shape, dtype, rng) < 1e-5
+
+
+def test_identity_pose_is_the_identity(rng):
+    lens = Lens(64, 48, 80.0)
+    op = LensBlur(
+        lens, rng.uniform(0.4, 2, lens.shape), np.zeros((1, 3)), [1.0], np.array([0.1, 0.1, -0.1])
+    )
+    x = rng.random((48, 64, 3)).astype(np.float32)
+    np.testing.assert_array_equal(op.forward(x), x)
+    np.testing.assert_allclose(op.adjoint(x), x, atol=1e-6)
+
+
+def test_without_cor_and_baseline_it_is_a_homography_and_depth_invariant(rng):
+    lens = Lens(64, 48, 80.0)
+    poses = rng.normal(0, 0.02, (4, 3))
+    mdf = rng.random(4)
+    x = rng.random((48, 64)).astype(np.float32)
+    near = LensBlur(lens, np.full(lens.shape, 0.3), poses, mdf)
+    far = LensBlur(lens, rng.uniform(1, 50, lens.shape), poses, mdf)
+    np.testing.assert_allclose(near.forward(x), far.forward(x), atol=1e-5)
+    # equivalence with OpenCV's homography warp, pose by pose
+    from dualdeblur.geometry import homography
+
+    for i, H in enumerate(homography(lens.K, poses)):
+        ref = cv2.warpPerspective(
+            x, H, (64, 48), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+        np.testing.assert_allclose(near.warp(x, i)[2:-2, 2:-2], ref[2:-2, 2:-2], atol=2e-3)
+
+
+def test_psf_changes_with_depth_as_eq4_predicts():
+    """Pan theta about a COR cz behind the lens: PSF shifts by -f sin(theta) cz (1/Z1 - 1/Z2)."""
+    lens = Lens(65, 49, 80.0)  # principal point (32, 24): both pixels 16 px off-centre
+    theta, cz = 0.05, -0.4
+    thetas = np.linspace(0, theta, 13)
+    poses = np.c_[np.zeros(13), thetas, np.zeros(13)]
+    mdf = np.full(13, 1 / 13)
+    depth = np.full(lens.shape, 2.0)
+    depth[:, :32] = 0.5
+    op = LensBlur(lens, depth, poses, mdf, np.array([0.0, 0.0, cz]))
+    k = op.psf([[16, 24], [48, 24]], radius=10)
+    r = np.arange(-10, 11)
+    cx = [(kk.sum(0) * r).sum() / kk.sum() for kk in k]
+    # prediction from the small-angle COR term, independent of the implementation
+    pan = np.mean(80 * np.tan(thetas))
+    par = -80 * np.mean(np.sin(thetas)) * cz
+    # 16 px off-centre the small-angle terms grow by (1 + (16/80)^2) = 4 %
+    assert cx[0] == pytest.approx(pan + par / 0.5, rel=0.05)
+    assert cx[1] == pytest.approx(pan + par / 2.0, rel=0.05)
+    assert cx[0] - cx[1] == pytest.approx(par * (1 / 0.5 - 1 / 2.0), rel=0.05)
+    assert cx[0] - cx[1] > 1.0  # nearer -> longer blur
+
+
+def test_pan_moves_the_image_centre_by_f_theta():
+    lens = Lens(65, 49, 80.0)
+    theta = 0.05
+    op = LensBlur(lens, np.full(lens.shape, 1.0), np.array([[0.0, theta, 0.0]]), [1.0])
+    img = np.zeros(lens.shape, np.float32)
+    img[24, 32] = 1.0
+    out = op.forward(img)
+    ys, xs = np.nonzero(out > 1e-6)
+    cx = (out[ys, xs] * xs).sum() / out.sum()
+    assert cx - 32 == pytest.approx(80 * theta, abs=0.1)
+
+
+def test_warp_stack_columns_reproduce_the_blur(rng):
+    op = _operator(rng)
+    x = rng.random((48, 64)).astype(np.float32)
+    A = op.warp_stack(x)
+    np.testing.assert_allclose(A @ op.mdf, op.forward(x).ravel(), atol=1e-4)
+    pix = np.array([[0, 0], [63, 47], [10, 20]])
+    sub = op.warp_stack(x, pix)
+    flat = pix[:, 1] * 64 + pix[:, 0]
+    np.testing.assert_allclose(sub, A[flat], atol=1e-6)
+    rgb = rng.random((48, 64, 3)).astype(np.float32)
+    assert op.warp_stack(rgb, pix).shape == (3, 3, 9)
+
+
+def test_psf_is_the_blur_of_a_point_at_constant_depth(rng):
+    lens = Lens(64, 48, 80.0)
+    op = _operator(rng, spread=0.03, depth=np.full(lens.shape, 0.8), lens=lens)
+    img = np.zeros(lens.shape, np.float32)
+    img[24, 32] = 1.0
+    blurred = op.forward(img)[24 - 10 : 24 + 11, 32 - 10 : 32 + 11]
+    k = op.psf([[32, 24]], 10)[0]
+    assert k.sum() == pytest.approx(op.mdf.sum(), rel=1e-5)
+    # both spread the same mass around the same centroid (bilinear kernels differ slightly)
+    r = np.arange(-10, 11)
+    for a in (0, 1):
+        ca = (blurred.sum(a) * r).sum() / blurred.sum()
+        cb = (k.sum(a) * r).sum() / k.sum()
+        assert ca == pytest.approx(cb, abs=0.1)
+
+
+def test_with_mdf_shares_maps_and_is_new(rng):
+    op = _operator(rng)
+    x = rng.random((48, 64)).astype(np.float32)
+    op.forward(x)
+    op2 = op.with_mdf(np.ones(9) / 9)
+    assert op2 is not op and op2._cache is op._cache
+    np.testing.assert_allclose(
+        op2.forward(x), op.warp_stack(x).mean(axis=1).reshape(48, 64), atol=1e-5
+    )
+
+
+def test_bilinear_splat_is_adjoint_of_sample(rng):
+    img = rng.random((20, 30))
+    pts = rng.uniform(-3, 33, (40, 2))
+    v = rng.random(40)
+    lhs = np.dot(bilinear_sample(img, pts), v)
+    rhs = np.vdot(img, bilinear_splat(v, pts, (20, 30)))
+    assert lhs == pytest.approx(rhs, rel=1e-5)
+
+
+def test_errors(rng):
+    lens = Lens(64, 48, 80.0, name="wide")
+    good = np.ones(lens.shape)
+    with pytest.raises(ValueError, match=r"depth map is 48x64 but the wide lens is 64x48"):
+        LensBlur(lens, np.ones((64, 48)), np.zeros((1, 3)), [1.0])
+    bad = good.copy()
+    bad[3, 3] = np.nan
+    with pytest.raises(ValueError, match=r"fill unknown depth first"):
+        LensBlur(lens, bad, np.zeros((1, 3)), [1.0])
+    with pytest.raises(ValueError, match=r"mdf has 2 weights but there are 1 poses"):
+        LensBlur(lens, good, np.zeros((1, 3)), [1.0, 2.0])
+    with pytest.raises(ValueError, match=r"mdf must be finite and non-negative"):
+        LensBlur(lens, good, np.zeros((1, 3)), [-1.0])
+    op = LensBlur(lens, good, np.zeros((1, 3)), [1.0])
+    with pytest.raises(RigError, match=r"image is 60x40 pixels but the rig's wide lens is 64x48"):
+        op.forward(np.zeros((40, 60)))
+    with pytest.raises(ValueError, match=r"PSF pixels must lie inside"):
+        op.psf([[100, 0]], 3)

@@ -1,0 +1,205 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from dualdeblur.cli import main
+from dualdeblur.data import write_image
+
+SMALL = ["--size", "92", "62", "--blur-px", "4"]
+
+
+def run(argv, capsys):
+    rc = main(argv)
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_synth_and_psf_end_to_end(tmp_path, capsys):
+    cap = tmp_path / "cap"
+    rc, _, err = run(["synth", "--scene", "layers-coffee", *SMALL, "-o", str(cap)], capsys)
+    assert rc == 0, err
+    assert "PSNR blurred vs sharp" in err
+    for f in [
+        "narrow.png",
+        "wide.png",
+        "rig.toml",
+        "truth/narrow.png",
+        "truth/mdf_wide.npy",
+        "truth/depth_narrow.npy",
+        "truth/poses.npy",
+        "truth/trajectory.npz",
+        "truth/truth.json",
+    ]:
+        assert (cap / f).is_file(), f
+    meta = json.loads((cap / "truth" / "truth.json").read_text())
+    assert meta["scene"] == "layers-coffee" and meta["seed"] == 0
+    rc, _, err = run(
+        ["psf", str(cap), "-o", str(tmp_path / "psf.png"), "--grid", "3", "2"], capsys
+    )
+    assert rc == 0, err
+    assert (tmp_path / "psf.png").stat().st_size > 1000
+    assert "poses differ by up to" in err
+
+
+def test_quiet_prints_nothing(tmp_path, capsys):
+    rc, out, err = run(
+        ["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(tmp_path / "c")], capsys
+    )
+    assert rc == 0 and out == "" and err == ""
+
+
+def test_synth_from_image_and_disparity(tmp_path, capsys):
+    rng = np.random.default_rng(0)
+    write_image(tmp_path / "img.png", rng.random((64, 96, 3)).astype(np.float32))
+    disp = np.full((64, 96), 40, np.uint8)
+    disp[20:40, 30:60] = 80
+    disp[0, 0] = 0  # unknown
+    import cv2
+
+    cv2.imwrite(str(tmp_path / "disp.png"), disp)
+    rc, _, err = run(
+        [
+            "synth",
+            "--image",
+            str(tmp_path / "img.png"),
+            "--disparity",
+            str(tmp_path / "disp.png"),
+            "--focal",
+            "100",
+            "--baseline",
+            "0.1",
+            "--doffs",
+            "0",
+            "--depth-range",
+            "0.5",
+            "2",
+            "--blur-px",
+            "3",
+            "-o",
+            str(tmp_path / "cap"),
+        ],
+        capsys,
+    )
+    assert rc == 0, err
+    z = np.load(tmp_path / "cap" / "truth" / "depth_wide.npy")
+    assert z.min() == pytest.approx(0.5, abs=0.01) and z.max() == pytest.approx(2.0, abs=0.01)
+    np.save(tmp_path / "depth.npy", np.full((64, 96), 1.0, np.float32))
+    rc, _, err = run(
+        [
+            "synth",
+            "--image",
+            str(tmp_path / "img.png"),
+            "--depth",
+            str(tmp_path / "depth.npy"),
+            "--blur-px",
+            "3",
+            "-o",
+            str(tmp_path / "cap2"),
+        ],
+        capsys,
+    )
+    assert rc == 0, err
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["synth", "-o", "{tmp}/o"], r"no scene: give --scene NAME"),
+        (
+            ["synth", "--scene", "motorcycle", "--image", "x.png", "-o", "{tmp}/o"],
+            r"either --scene or --image",
+        ),
+        (["synth", "--image", "{tmp}/img.png", "-o", "{tmp}/o"], r"exactly one of --depth"),
+        (
+            ["synth", "--image", "{tmp}/img.png", "--disparity", "{tmp}/img.png", "-o", "{tmp}/o"],
+            r"--disparity needs --focal, --baseline, --doffs",
+        ),
+        (
+            ["synth", "--image", "{tmp}/missing.png", "--depth", "{tmp}/d.npy", "-o", "{tmp}/o"],
+            r"missing.png",
+        ),
+        (
+            ["synth", "--image", "{tmp}/img.png", "--depth", "{tmp}/wrong.npy", "-o", "{tmp}/o"],
+            r"wrong.npy is 10x10 but .*img.png is 96x64",
+        ),
+        (
+            [
+                "synth",
+                "--scene",
+                "layers-coffee",
+                "--rig-baseline",
+                "0.01",
+                "0",
+                "0.01",
+                "-o",
+                "{tmp}/o",
+            ],
+            r"baseline must have no z component",
+        ),
+        (
+            [
+                "synth",
+                "--scene",
+                "layers-coffee",
+                "--exposure-wide",
+                "0.05",
+                "0.01",
+                "-o",
+                "{tmp}/o",
+            ],
+            r"wide.exposure end must be after start",
+        ),
+        (
+            ["synth", "--scene", "layers-coffee", "--depth-range", "2", "1", "-o", "{tmp}/o"],
+            r"depth",
+        ),
+        (
+            ["synth", "--scene", "layers-coffee", "--size", "2000", "1000", "-o", "{tmp}/o"],
+            r"would upsample the source",
+        ),
+        (["synth", "--scene", "layers-coffee", "-o", "{tmp}/full"], r"already exists"),
+        (["psf", "{tmp}/nocap", "-o", "{tmp}/p.png"], r"no such"),
+        (["psf", "{tmp}/full", "-o", "{tmp}/p.png"], r"no such rig file"),
+    ],
+)
+def test_errors_are_one_line_and_write_nothing(tmp_path, capsys, argv, match):
+    write_image(tmp_path / "img.png", np.zeros((64, 96, 3), np.float32))
+    np.save(tmp_path / "d.npy", np.ones((64, 96), np.float32))
+    np.save(tmp_path / "wrong.npy", np.ones((10, 10), np.float32))
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "keep.txt").write_text("mine")
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    rc, _, err = run([a.replace("{tmp}", str(tmp_path)) for a in argv], capsys)
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"dualdeblur {argv[0]}: error: ")
+    import re
+
+    assert re.search(match, lines[0]), lines[0]
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+    assert (tmp_path / "full" / "keep.txt").read_text() == "mine"
+
+
+def test_psf_refuses_existing_output_and_captures_without_truth(tmp_path, capsys):
+    cap = tmp_path / "cap"
+    assert main(["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(cap)]) == 0
+    (tmp_path / "p.png").write_bytes(b"mine")
+    rc, _, err = run(["psf", str(cap), "-o", str(tmp_path / "p.png")], capsys)
+    assert rc == 2 and "already exists" in err
+    assert (tmp_path / "p.png").read_bytes() == b"mine"
+    import shutil
+
+    shutil.rmtree(cap / "truth")
+    rc, _, err = run(["psf", str(cap), "-o", str(tmp_path / "q.png")], capsys)
+    assert rc == 2 and "has no truth/ folder" in err
+
+
+@pytest.mark.parametrize("cmd", [[], ["synth"], ["psf"]])
+def test_help(cmd):
+    out = subprocess.run(
+        [sys.executable, "-m", "dualdeblur.cli", *cmd, "--help"], capture_output=True, text=True
+    )
+    assert out.returncode == 0 and "usage: dualdeblur" in out.stdout
