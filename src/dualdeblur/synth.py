@@ -55,7 +55,9 @@ __all__ = [
     "make_rig",
     "psnr",
     "read_capture",
+    "fill_rows_background",
     "render_view",
+    "splat_depth",
     "simulate",
     "unconstrained_setup",
     "write_capture",
@@ -153,8 +155,51 @@ def unconstrained_setup(rng, exposure_time: float = DEFAULT_EXPOSURE[1]):
 
 
 # ----------------------------------------------------------------------- rendering
-def _fill_rows_background(z: np.ndarray) -> np.ndarray:
-    """Fill inf entries of each row with the farther of the nearest finite neighbours."""
+def splat_depth(depth, K_source, lens: Lens, baseline=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Forward-splat a depth map into another view of the same orientation (z-buffer).
+
+    Each source pixel ``x`` of depth ``Z`` lands at ``K_v K_s^-1 x + K_v b / Z``
+    (Eq. 4 with ``R = I``: the view sees ``X + b``); its depth is written to the
+    2x2 view pixels around that point and the nearest depth wins.
+
+    Parameters
+    ----------
+    depth : (Hs, Ws) float, metres (finite, > 0)
+    K_source : (3, 3) array_like, source intrinsics
+    lens : Lens, the view
+    baseline : (3,) metres, ``b`` with ``b[2] == 0``
+
+    Returns
+    -------
+    (H, W) float64 ndarray, metres; ``inf`` where no source pixel landed.
+    """
+    dep = np.asarray(depth, np.float64)
+    K_s = np.asarray(K_source, np.float64)
+    b = np.asarray(baseline, np.float64).reshape(3)
+    hs, ws = dep.shape
+    h, w = lens.shape
+    K_v = lens.K
+    A = K_v @ np.linalg.inv(K_s)
+    ys, xs = np.mgrid[0:hs, 0:ws].astype(np.float64)
+    u = A[0, 0] * xs + A[0, 1] * ys + A[0, 2] + K_v[0, 0] * b[0] / dep
+    v = A[1, 0] * xs + A[1, 1] * ys + A[1, 2] + K_v[1, 1] * b[1] / dep
+    zbuf = np.full(h * w, np.inf)
+    u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    zflat = dep.ravel()
+    for du in (0, 1):
+        for dv in (0, 1):
+            uu, vv = (u0 + du).ravel(), (v0 + dv).ravel()
+            ok = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
+            np.minimum.at(zbuf, vv[ok] * w + uu[ok], zflat[ok])
+    return zbuf.reshape(h, w)
+
+
+def fill_rows_background(z: np.ndarray) -> np.ndarray:
+    """Fill ``inf`` entries of each row with the farther of the nearest finite neighbours.
+
+    For a horizontal baseline, holes left by forward splatting are
+    disocclusions, which show the background: the farther neighbour.
+    """
     h, w = z.shape
     good = np.isfinite(z)
     if good.all():
@@ -232,19 +277,8 @@ def render_view(image, depth, K_source, lens: Lens, baseline=(0.0, 0.0, 0.0)):
     h, w = lens.shape
     K_v = lens.K
     A = K_v @ np.linalg.inv(K_s)  # source pixel -> view pixel at infinity
-    # 1) forward-splat depth with a z-buffer
-    ys, xs = np.mgrid[0:hs, 0:ws].astype(np.float64)
-    u = A[0, 0] * xs + A[0, 1] * ys + A[0, 2] + K_v[0, 0] * b[0] / dep
-    v = A[1, 0] * xs + A[1, 1] * ys + A[1, 2] + K_v[1, 1] * b[1] / dep
-    zbuf = np.full(h * w, np.inf)
-    u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
-    zflat = dep.astype(np.float64).ravel()
-    for du in (0, 1):
-        for dv in (0, 1):
-            uu, vv = (u0 + du).ravel(), (v0 + dv).ravel()
-            ok = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
-            np.minimum.at(zbuf, vv[ok] * w + uu[ok], zflat[ok])
-    zv = _fill_rows_background(zbuf.reshape(h, w))
+    # 1) forward-splat depth with a z-buffer, fill disocclusions with background
+    zv = fill_rows_background(splat_depth(dep, K_s, lens, b))
     # 2) backward-warp colour with the view depth
     Ainv = np.linalg.inv(A)
     yv, xv = np.mgrid[0:h, 0:w].astype(np.float64)
