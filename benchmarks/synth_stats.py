@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 from dualdeblur.blur import LensBlur
 from dualdeblur.data import SCENES, load_scene
 from dualdeblur.report import depth_psf_difference
@@ -27,8 +25,10 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    hdr = (f"{'scene':17s} {'config':13s} {'PSNR n':>7s} {'PSNR w':>7s} {'ext n':>6s} "
-           f"{'ext w':>6s} {'dPSF n':>7s} {'dPSF w':>7s} {'grid n':>7s} {'grid w':>7s}")
+    hdr = (
+        f"{'scene':17s} {'config':13s} {'PSNR n':>7s} {'PSNR w':>7s} {'ext n':>6s} "
+        f"{'ext w':>6s} {'dPSF n':>7s} {'dPSF w':>7s} {'grid n':>7s} {'grid w':>7s}"
+    )
     print(hdr)
     print("-" * len(hdr))
     for name in SCENES:
@@ -49,14 +49,21 @@ def main() -> int:
                 d = depth_psf_difference(op, (wd // 2, h // 2), float(z.min()), float(z.max()))
                 row.append(d["max_px"])
             for which in ("narrow", "wide"):
-                op = LensBlur.from_rig(clean.rig, which, getattr(t, f"depth_{which}"),
-                                       t.poses, getattr(t, f"mdf_{which}"))
+                op = LensBlur.from_rig(
+                    clean.rig,
+                    which,
+                    getattr(t, f"depth_{which}"),
+                    t.poses,
+                    getattr(t, f"mdf_{which}"),
+                )
                 row.append(psnr(op.forward(getattr(t, which)), getattr(clean, which)))
             fmts = ["7.2f", "7.2f", "6.1f", "6.1f", "7.2f", "7.2f", "7.2f", "7.2f"]
             cells = " ".join(format(v, f) for v, f in zip(row, fmts, strict=True))
             print(f"{name:17s} {config:13s} {cells}")
     print("\nPSNR n/w: blurred vs sharp view (dB); ext: blur extent (px, Trajectory.extent_px);")
-    print("dPSF: largest per-pose shift of the centre PSF between nearest and farthest depth (px);")
+    print(
+        "dPSF: largest per-pose shift of the centre PSF between nearest and farthest depth (px);"
+    )
     print("grid: PSNR of the blur by the gridded truth MDF vs the continuous blur (dB, no noise).")
     return 0
 

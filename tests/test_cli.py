@@ -197,9 +197,96 @@ def test_psf_refuses_existing_output_and_captures_without_truth(tmp_path, capsys
     assert rc == 2 and "has no truth/ folder" in err
 
 
-@pytest.mark.parametrize("cmd", [[], ["synth"], ["psf"]])
+@pytest.mark.parametrize("cmd", [[], ["synth"], ["psf"], ["deblur"], ["evaluate"], ["demo"]])
 def test_help(cmd):
     out = subprocess.run(
         [sys.executable, "-m", "dualdeblur.cli", *cmd, "--help"], capture_output=True, text=True
     )
     assert out.returncode == 0 and "usage: dualdeblur" in out.stdout
+
+
+def test_deblur_evaluate_round_trip(tmp_path, capsys):
+    cap = tmp_path / "cap"
+    assert main(["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(cap)]) == 0
+    out = tmp_path / "res"
+    rc, _, err = run(
+        [
+            "deblur",
+            str(cap),
+            "-o",
+            str(out),
+            "--scales",
+            "2",
+            "--iterations",
+            "1",
+            "--max-blur-px",
+            "6",
+        ],
+        capsys,
+    )
+    assert rc == 0, err
+    assert "deblur: scale 2" in err and "wrote" in err
+    for f in [
+        "narrow.png",
+        "wide.png",
+        "depth_narrow.npy",
+        "depth_wide.npy",
+        "depth_narrow.png",
+        "mdf_narrow.npy",
+        "mdf_wide.npy",
+        "poses.npy",
+        "result.json",
+        "report.png",
+    ]:
+        assert (out / f).is_file(), f
+    meta = json.loads((out / "result.json").read_text())
+    assert {"cor", "timings_s", "settings", "dualdeblur_version"} <= set(meta)
+    assert set(meta["timings_s"]) >= {"depth", "cor", "mdf", "latent", "total"}
+    rc, stdout, err = run(
+        ["evaluate", str(out), "--truth", str(cap / "truth"), "--json", str(tmp_path / "ev.json")],
+        capsys,
+    )
+    assert rc == 0, err
+    assert "narrow" in stdout and "depth RMSE" in stdout
+    ev = json.loads((tmp_path / "ev.json").read_text())
+    assert ev["narrow"]["psnr"] > 10 and ev["wide"]["psnr_blurred"] > 10
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["deblur", "-o", "{tmp}/o"], r"no capture: give CAPTURE_DIR, or --narrow, --wide"),
+        (["deblur", "{tmp}/nowhere", "-o", "{tmp}/o"], r"no such capture folder"),
+        (["deblur", "{tmp}/full", "--narrow", "x.png", "-o", "{tmp}/o"], r"not both"),
+        (
+            [
+                "deblur",
+                "--narrow",
+                "{tmp}/img.png",
+                "--wide",
+                "{tmp}/img.png",
+                "--rig",
+                "{tmp}/rig.toml",
+                "-o",
+                "{tmp}/o",
+            ],
+            r"img.png is 96x64 but .*rig.toml says",
+        ),
+        (["evaluate", "{tmp}/full", "--truth", "{tmp}/full"], r"not a truth folder"),
+    ],
+)
+def test_deblur_and_evaluate_errors(tmp_path, capsys, argv, match):
+    write_image(tmp_path / "img.png", np.zeros((64, 96, 3), np.float32))
+    (tmp_path / "rig.toml").write_text(
+        "[narrow]\nwidth = 50\nheight = 40\nfocal_px = 60\n"
+        "[wide]\nwidth = 50\nheight = 40\nfocal_px = 30\n"
+    )
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "keep.txt").write_text("mine")
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    rc, _, err = run([a.replace("{tmp}", str(tmp_path)) for a in argv], capsys)
+    assert rc == 2
+    import re
+
+    assert re.search(match, err.strip().splitlines()[-1]), err
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before

@@ -167,3 +167,13 @@ def test_make_rig_configs():
     r = make_rig("wide-wide", (400, 300))
     assert r.narrow.focal_px == pytest.approx(r.wide.focal_px)
     assert r.narrow.focal_mm35 == pytest.approx(26)
+
+
+def test_rig_file_of_a_simulated_capture_does_not_leak_the_cor(tmp_path):
+    from dualdeblur.camera import read_rig
+
+    img, depth = _two_layer()
+    cap = simulate(img, depth, blur_px=5, rng=0, cor=(0.05, 0.1, -0.2))
+    out = write_capture(cap, tmp_path / "cap")
+    np.testing.assert_array_equal(read_rig(out / "rig.toml").cor, [0, 0, 0])
+    np.testing.assert_allclose(read_capture(out).rig.cor, [0.05, 0.1, -0.2])

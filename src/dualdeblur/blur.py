@@ -31,7 +31,7 @@ import numpy as np
 from .camera import Lens, check_image_matches
 from .geometry import lens_cor, map_pixels, pose_projections, unmap_pixels
 
-__all__ = ["LensBlur", "bilinear_sample", "bilinear_splat"]
+__all__ = ["LensBlur", "WarpAdjoint", "bilinear_sample", "bilinear_splat"]
 
 
 # --------------------------------------------------------------------------- helpers
@@ -238,6 +238,28 @@ class LensBlur:
             self._cache[key] = maps
         return maps
 
+    def forward_points(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Forward maps of pose ``i``: where each pixel lands (Eq. 4, its own depth).
+
+        ``(map_x, map_y)``, (H, W) float32; the (approximate) inverse of
+        :meth:`sample_points`, used by :meth:`adjoint_warp`.
+        """
+        key = ("fmap", int(i))
+        if key in self._cache:
+            return self._cache[key]
+        h, w = self.shape
+        P = pose_projections(self.lens.K, self.poses[i], self.cor)[0].astype(np.float32)
+        xs = np.arange(w, dtype=np.float32)[None, :]
+        ys = np.arange(h, dtype=np.float32)[:, None]
+        q = self._cache["inv_depth"]
+        den = P[2, 0] * xs + P[2, 1] * ys + P[2, 2] + P[2, 3] * q
+        mx = (P[0, 0] * xs + P[0, 1] * ys + P[0, 2] + P[0, 3] * q) / den
+        my = (P[1, 0] * xs + P[1, 1] * ys + P[1, 2] + P[1, 3] * q) / den
+        maps = (np.ascontiguousarray(mx, np.float32), np.ascontiguousarray(my, np.float32))
+        if self.cache_maps:
+            self._cache[key] = maps
+        return maps
+
     def _check_image(self, image, what="image") -> np.ndarray:
         img = np.asarray(image)
         if img.ndim not in (2, 3):
@@ -305,6 +327,41 @@ class LensBlur:
                     fi, weights=(wts * flat[:, c]).ravel(), minlength=h * w
                 )
         return acc.reshape(g.shape).astype(np.float32)
+
+    def adjoint_warp(self, image) -> np.ndarray:
+        """Fast approximate adjoint: ``sum_p w_p G(map_p(z))`` by forward warping.
+
+        The exact adjoint of a backward warp ``W_p`` scatters; for a smooth,
+        invertible warp it equals sampling at the inverse map times the
+        Jacobian determinant of that map. Here the inverse map is Eq. 4 itself
+        (each pixel with its own depth) and the determinant is taken as 1
+        (rotations of a few milliradians change areas by ~1e-3). Errors
+        concentrate at depth edges, where the warp folds. It costs one
+        ``cv2.remap`` per pose (like :meth:`forward`) instead of a scatter;
+        the latent-image solver uses it at large sizes (docs/model.md gives its
+        measured error).
+        """
+        g = self._check_image(image, "adjoint input")
+        work = g
+        if g.ndim == 3 and g.shape[2] == 3:
+            work = np.concatenate([g, np.zeros(g.shape[:2] + (1,), np.float32)], axis=2)
+        acc = np.zeros(work.shape, np.float32)
+        tmp = np.empty(work.shape, np.float32)
+        for i in self.active:
+            mx, my = self.forward_points(i)
+            cv2.remap(
+                work,
+                mx,
+                my,
+                cv2.INTER_LINEAR,
+                dst=tmp,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=0,
+            )
+            cv2.scaleAdd(tmp, float(self.mdf[i]), acc, dst=acc)
+        if work is not g:
+            acc = np.ascontiguousarray(acc[..., :3])
+        return acc.reshape(g.shape)
 
     def normal(self, image) -> np.ndarray:
         """``A^T A x`` (for conjugate gradients)."""
@@ -395,3 +452,22 @@ class LensBlur:
             )
             out[m] = padded[1:-1, 1:-1]
         return out
+
+
+class WarpAdjoint:
+    """A :class:`LensBlur` whose adjoint is the fast :meth:`LensBlur.adjoint_warp`.
+
+    For iterative solvers at large image sizes: forward is exact, the adjoint
+    is approximate (see :meth:`LensBlur.adjoint_warp`); the exact pair stays
+    available as ``op.forward`` / ``op.adjoint`` of the wrapped operator.
+    """
+
+    def __init__(self, op: LensBlur):
+        self.op = op
+        self.shape = op.shape
+
+    def forward(self, image) -> np.ndarray:
+        return self.op.forward(image)
+
+    def adjoint(self, image) -> np.ndarray:
+        return self.op.adjoint_warp(image)

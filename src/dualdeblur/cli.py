@@ -8,6 +8,7 @@ whole or not at all, never overwrites, and on bad input prints one line
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -392,6 +393,269 @@ def cmd_psf(args) -> int:
     return 0
 
 
+# ----------------------------------------------------------------------- deblur
+def _add_deblur(sub):
+    p = sub.add_parser(
+        "deblur",
+        help="blind deblurring of a dual-lens capture (DL-BMD)",
+        description=(
+            "Deblur a dual-lens capture with DL-BMD (ICCV 2019): both sharp images, depth per "
+            "lens, the MDF of each lens and the centre of rotation. Reads CAPTURE_DIR "
+            "(narrow.png, wide.png, rig.toml) or --narrow/--wide/--rig, and writes OUT: "
+            "narrow.png, wide.png (the input's bit depth), depth_*.npy (metres) and previews, "
+            "mdf_*.npy, poses.npy, result.json (COR, settings, per-stage timings) and report.png. "
+            "Status: the pipeline runs end to end, but its blind estimates do not yet improve "
+            "on the blurred input (see docs/benchmarks.md)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("capture", type=Path, nargs="?", metavar="CAPTURE_DIR")
+    p.add_argument("--narrow", type=Path, help="blurred narrow image (instead of CAPTURE_DIR)")
+    p.add_argument("--wide", type=Path, help="blurred wide image")
+    p.add_argument("--rig", type=Path, help="rig TOML (see dualdeblur.camera)")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="OUT",
+        help="result folder to create (must not exist, or be empty)",
+    )
+    p.add_argument("--scales", type=int, default=5, help="number of scales (S2f: 5)")
+    p.add_argument("--iterations", type=int, default=6, help="iterations per scale (S2f: 6)")
+    p.add_argument(
+        "--max-blur-px",
+        type=float,
+        default=30.0,
+        help="largest blur the pose grid covers, pixels on the longer lens",
+    )
+    p.add_argument(
+        "--prior",
+        choices=("window", "plain", "none"),
+        default="window",
+        help="DL prior: window-aware, the paper's plain prior, or none",
+    )
+    p.add_argument("--no-cor", action="store_true", help="keep the COR at the rig's value")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=cmd_deblur)
+
+
+def _read_pair(args):
+    from .camera import read_rig
+    from .data import read_image
+
+    if args.capture is not None:
+        if args.narrow or args.wide or args.rig:
+            raise CLIError("give CAPTURE_DIR or --narrow/--wide/--rig, not both")
+        if not args.capture.is_dir():
+            raise CLIError(f"{args.capture}: no such capture folder")
+        paths = (args.capture / "narrow.png", args.capture / "wide.png", args.capture / "rig.toml")
+    else:
+        missing = [
+            n
+            for n, v in (("--narrow", args.narrow), ("--wide", args.wide), ("--rig", args.rig))
+            if v is None
+        ]
+        if missing:
+            raise CLIError(f"no capture: give CAPTURE_DIR, or {', '.join(missing)}")
+        paths = (args.narrow, args.wide, args.rig)
+    rig = read_rig(paths[2])
+    imgs = []
+    for which, path in zip(("narrow", "wide"), paths[:2], strict=True):
+        img = read_image(path)
+        if img.ndim == 2:
+            img = np.repeat(img[..., None], 3, axis=2)
+        lens = rig.lens(which)
+        if img.shape[:2] != lens.shape:
+            raise CLIError(
+                f"{path} is {img.shape[1]}x{img.shape[0]} but {paths[2]} says the "
+                f"{which} lens is {lens.width}x{lens.height}; fix the rig or the image"
+            )
+        imgs.append(img)
+    import cv2
+
+    depth = 16 if cv2.imread(str(paths[0]), cv2.IMREAD_UNCHANGED).dtype == np.uint16 else 8
+    return imgs[0], imgs[1], rig, [str(p) for p in paths], depth
+
+
+def cmd_deblur(args) -> int:
+    from .pipeline import Settings, deblur
+    from .results import write_result
+    from .synth import prepare_output
+
+    prepare_output(args.output).rmdir()  # refuse an existing output before any work
+    narrow, wide, rig, paths, bit_depth = _read_pair(args)
+    settings = Settings(
+        n_scales=args.scales,
+        iterations=args.iterations,
+        max_blur_px=args.max_blur_px,
+        prior=args.prior,
+        estimate_cor=not args.no_cor,
+        seed=args.seed,
+    )
+    _log(
+        args,
+        f"deblur: {paths[0]} + {paths[1]}, {rig.narrow.width}x{rig.narrow.height}, "
+        f"{settings.n_scales} scales x {settings.iterations} iterations",
+    )
+    res = deblur(
+        narrow,
+        wide,
+        rig,
+        settings=settings,
+        progress=None if args.quiet else (lambda m: _log(args, "deblur: " + m)),
+    )
+    write_result(
+        res,
+        args.output,
+        blurred={"narrow": narrow, "wide": wide},
+        bit_depth=bit_depth,
+        meta={"inputs": paths},
+    )
+    t = res.timings
+    _log(
+        args,
+        f"deblur: COR {np.round(res.cor, 3).tolist()} m; time {t['total']:.1f} s "
+        f"(depth {t['depth']:.1f}, COR {t['cor']:.1f}, MDF {t['mdf']:.1f}, latent "
+        f"{t['latent']:.1f}); wrote {args.output}",
+    )
+    return 0
+
+
+# ----------------------------------------------------------------------- evaluate
+def _add_evaluate(sub):
+    p = sub.add_parser(
+        "evaluate",
+        help="compare a deblurring result with the truth of a simulated capture",
+        description=(
+            "Print PSNR and SSIM of each deblurred view against its sharp truth view (and of "
+            "the blurred view, for reference, when the capture folder is next to truth/), and "
+            "the depth RMSE (metres) over pixels the source saw (not disoccluded)."
+        ),
+    )
+    p.add_argument("result", type=Path, metavar="OUT")
+    p.add_argument("--truth", type=Path, required=True, metavar="CAPTURE_DIR/truth")
+    p.add_argument(
+        "--border",
+        type=int,
+        default=8,
+        help="pixels ignored at each image border (replicated-border effects)",
+    )
+    p.add_argument("--json", type=Path, help="also write the figures to this JSON file")
+    p.set_defaults(func=cmd_evaluate)
+
+
+def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
+    """Figures of a result folder against a truth folder (see ``dualdeblur evaluate``)."""
+    from .data import read_image
+    from .metrics import depth_rmse, psnr, ssim
+    from .results import read_result
+
+    truth_dir = Path(truth_dir)
+    if not (truth_dir / "truth.json").is_file():
+        raise CLIError(f"{truth_dir}: not a truth folder (no truth.json)")
+    res = read_result(result_dir)
+    masks = np.load(truth_dir / "masks.npz")
+    out = {}
+    for k in ("narrow", "wide"):
+        sharp = read_image(truth_dir / f"{k}.png")
+        if sharp.shape != res[k].shape:
+            raise CLIError(
+                f"{result_dir}/{k}.png is {res[k].shape[1]}x{res[k].shape[0]} but "
+                f"the truth is {sharp.shape[1]}x{sharp.shape[0]}"
+            )
+        row = {
+            "psnr": psnr(res[k], sharp, border=border),
+            "ssim": ssim(res[k], sharp, border=border),
+        }
+        blurred = truth_dir.parent / f"{k}.png"
+        if blurred.is_file():
+            b = read_image(blurred)
+            row["psnr_blurred"] = psnr(b, sharp, border=border)
+            row["ssim_blurred"] = ssim(b, sharp, border=border)
+        z = np.load(truth_dir / f"depth_{k}.npy")
+        seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
+        row["depth_rmse_m"] = depth_rmse(res[f"depth_{k}"], z, mask=seen, border=border)
+        out[k] = row
+    meta = json.loads((truth_dir / "truth.json").read_text())
+    out["cor_error_m"] = float(
+        np.linalg.norm(np.asarray(res["meta"]["cor"]) - np.asarray(meta["cor"]))
+    )
+    return out
+
+
+def cmd_evaluate(args) -> int:
+    if args.json is not None and args.json.exists():
+        raise CLIError(f"{args.json} already exists; choose another file")
+    fig = evaluate(args.result, args.truth, border=args.border)
+    print(
+        f"{'view':7s} {'PSNR dB':>8s} {'SSIM':>6s} {'blurred PSNR':>13s} {'blurred SSIM':>13s} "
+        f"{'depth RMSE m':>13s}"
+    )
+    for k in ("narrow", "wide"):
+        r = fig[k]
+        print(
+            f"{k:7s} {r['psnr']:8.2f} {r['ssim']:6.3f} {r.get('psnr_blurred', np.nan):13.2f} "
+            f"{r.get('ssim_blurred', np.nan):13.3f} {r['depth_rmse_m']:13.3f}"
+        )
+    print(f"COR error: {fig['cor_error_m']:.3f} m")
+    if args.json is not None:
+        args.json.write_text(json.dumps(fig, indent=2) + "\n")
+    return 0
+
+
+# ----------------------------------------------------------------------- demo
+def _add_demo(sub):
+    p = sub.add_parser(
+        "demo",
+        help="synth + deblur + evaluate on the bundled motorcycle scene",
+        description="Simulate the motorcycle scene (narrow-wide, default blur, seed 0) into "
+        "DIR/capture, deblur it into DIR/result and evaluate it against the truth.",
+    )
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="DIR")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("-q", "--quiet", action="store_true")
+    p.set_defaults(func=cmd_demo)
+
+
+def cmd_demo(args) -> int:
+    out = args.output
+    if out.exists() and any(out.iterdir()):
+        raise CLIError(f"{out} already exists and is not empty; choose another -o DIR")
+    out.mkdir(parents=True, exist_ok=True)
+    q = ["-q"] if args.quiet else []
+    rc = main(
+        [
+            "synth",
+            "--scene",
+            "motorcycle",
+            "--config",
+            "narrow-wide",
+            "--seed",
+            str(args.seed),
+            "-o",
+            str(out / "capture"),
+            *q,
+        ]
+    )
+    if rc:
+        return rc
+    rc = main(["deblur", str(out / "capture"), "-o", str(out / "result"), *q])
+    if rc:
+        return rc
+    return main(
+        [
+            "evaluate",
+            str(out / "result"),
+            "--truth",
+            str(out / "capture" / "truth"),
+            "--json",
+            str(out / "evaluation.json"),
+        ]
+    )
+
+
 # ----------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
@@ -404,6 +668,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     _add_synth(sub)
     _add_psf(sub)
+    _add_deblur(sub)
+    _add_evaluate(sub)
+    _add_demo(sub)
     return parser
 
 

@@ -219,3 +219,81 @@ def plot_psf_field(ops: dict, images: dict, depths: dict, path, *, grid=(6, 4), 
     out = save_figure(fig, path)
     plt.close(fig)
     return out, diffs
+
+
+def mdf_image(poses, mdf, step=None):
+    """Project an MDF on the pan/tilt plane: (image, extent) for ``imshow``.
+
+    Parameters
+    ----------
+    poses : (N, 3) rotation vectors; mdf : (N,) weights
+    step : (3,) lattice step (default: smallest spacing found per axis)
+
+    Returns
+    -------
+    img : (ny, nx) float, summed over roll; extent : (x0, x1, y1, y0) in grid steps
+    """
+    p = np.asarray(poses, float)
+    w = np.asarray(mdf, float)
+    if step is None:
+        step = []
+        for a in range(3):
+            u = np.unique(np.round(p[:, a], 12))
+            d = np.diff(u)
+            step.append(d[d > 0].min() if np.any(d > 0) else 1.0)
+        step = np.asarray(step)
+    idx = np.rint(p / step).astype(int)
+    # rotation about y pans the image along x, about x tilts it along y
+    ix, iy = idx[:, 1], -idx[:, 0]
+    x0, y0 = ix.min(), iy.min()
+    img = np.zeros((iy.max() - y0 + 1, ix.max() - x0 + 1))
+    np.add.at(img, (iy - y0, ix - x0), w)
+    return img, (x0 - 0.5, ix.max() + 0.5, iy.max() + 0.5, y0 - 0.5)
+
+
+def _crop_box(h, w, frac=0.4):
+    ch, cw = int(h * frac), int(w * frac)
+    y0, x0 = (h - ch) // 2, (w - cw) // 2
+    return slice(y0, y0 + ch), slice(x0, x0 + cw)
+
+
+def plot_result(blurred: dict, result, path):
+    """Report figure of a deblurring result: crops, MDFs and depth, per lens.
+
+    Parameters
+    ----------
+    blurred : {"narrow", "wide": (H, W, 3) float32}
+    result : dualdeblur.pipeline.Result
+    path : output PNG (not overwritten)
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .results import depth_preview
+
+    fig, axes = plt.subplots(2, 4, figsize=(18, 8.5))
+    for row, k in enumerate(("narrow", "wide")):
+        b = blurred[k]
+        d = getattr(result, k)
+        ys, xs = _crop_box(*b.shape[:2])
+        axes[row, 0].imshow(np.clip(b[ys, xs], 0, 1))
+        axes[row, 0].set_title(f"{k}: blurred (centre crop)")
+        axes[row, 1].imshow(np.clip(d[ys, xs], 0, 1))
+        axes[row, 1].set_title(f"{k}: deblurred (centre crop)")
+        img, ext = mdf_image(result.poses, getattr(result, f"mdf_{k}"))
+        axes[row, 2].imshow(img, cmap="magma", extent=ext, interpolation="nearest")
+        axes[row, 2].set_title(f"{k}: MDF (pan/tilt, grid steps; summed over roll)")
+        z = getattr(result, f"depth_{k}")
+        axes[row, 3].imshow(depth_preview(z))
+        axes[row, 3].set_title(f"{k}: depth {np.min(z):.2f}-{np.max(z):.2f} m (bright = near)")
+        for a in (axes[row, 0], axes[row, 1], axes[row, 3]):
+            a.axis("off")
+    cor = np.round(result.cor, 3).tolist()
+    t = result.timings.get("total", float("nan"))
+    fig.suptitle(f"dualdeblur: COR {cor} m, {t:.1f} s")
+    fig.tight_layout()
+    out = save_figure(fig, path)
+    plt.close(fig)
+    return out

@@ -43,6 +43,7 @@ from . import __version__
 from .blur import LensBlur
 from .camera import Lens, Rig, read_rig, write_rig
 from .data import read_image, write_image
+from .metrics import psnr
 from .poses import pose_grid
 from .trajectory import Trajectory, mdf_from_trajectory, scale_to_blur, shake_trajectory
 
@@ -84,16 +85,6 @@ DEFAULT_EXPOSURE = (0.0, 0.05)
 DEFAULT_BLUR_PX = 15.0
 #: Default noise standard deviation, grey levels of 255.
 DEFAULT_NOISE = 1.0
-
-
-def psnr(estimate, reference, data_range: float = 1.0) -> float:
-    """Peak signal-to-noise ratio (dB) of ``estimate`` against ``reference``."""
-    e = np.asarray(estimate, np.float64)
-    r = np.asarray(reference, np.float64)
-    if e.shape != r.shape:
-        raise ValueError(f"PSNR needs equal shapes, got {e.shape} and {r.shape}")
-    mse = float(np.mean((e - r) ** 2))
-    return float("inf") if mse == 0 else 10.0 * math.log10(data_range**2 / mse)
 
 
 # ----------------------------------------------------------------------- rig
@@ -543,7 +534,8 @@ def write_capture(capture: Capture, path, *, bit_depth: int = 8) -> Path:
     Layout::
 
         narrow.png, wide.png      blurred images (``bit_depth`` bits)
-        rig.toml                  the rig (dualdeblur.camera)
+        rig.toml                  the rig (dualdeblur.camera); for a simulated capture
+                                  its COR is 0 (unknown): the true one is in truth/
         truth/                    only for simulated captures:
           narrow.png, wide.png    sharp views (16 bit)
           depth_narrow.npy, depth_wide.npy   float32 metres
@@ -558,7 +550,10 @@ def write_capture(capture: Capture, path, *, bit_depth: int = 8) -> Path:
     try:
         write_image(tmp / _IMAGE_NAMES["narrow"], capture.narrow, bit_depth=bit_depth)
         write_image(tmp / _IMAGE_NAMES["wide"], capture.wide, bit_depth=bit_depth)
-        write_rig(capture.rig, tmp / "rig.toml")
+        # the COR of a simulated capture is truth: the rig file says "unknown" (0, the
+        # optical centre, where DL-BMD starts) and truth/truth.json keeps the value
+        rig = capture.rig if capture.truth is None else capture.rig.with_cor(np.zeros(3))
+        write_rig(rig, tmp / "rig.toml")
         t = capture.truth
         if t is not None:
             td = tmp / "truth"
@@ -619,4 +614,7 @@ def read_capture(path) -> Capture:
             masks=masks,
             info=meta,
         )
+    if truth is not None:
+        rig = rig.with_cor(truth.cor)  # the simulated rig, as it was
     return Capture(narrow, wide, rig, truth)
+

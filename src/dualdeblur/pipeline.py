@@ -1,0 +1,491 @@
+"""DL-BMD: scale space and alternating minimisation (thesis §5.4, supplement S2f).
+
+Per scale (coarse to fine) and per iteration, in the paper's order:
+
+1. depth   — disparity between the narrow latent image and the wide one mapped
+   into the narrow view (:func:`dualdeblur.solve.depth.estimate_depth`);
+2. COR     — least squares on first/second-order gradients of both lenses
+   (:func:`dualdeblur.solve.cor.estimate_cor`);
+3. MDF     — narrow then wide, each with the other's MDF as prior
+   (:func:`dualdeblur.solve.mdf.estimate_mdf`);
+4. latent  — TV-regularised non-blind deblurring of each lens
+   (:func:`dualdeblur.solve.latent.tv_deblur`), grey until the final scale's
+   ``iterations - rgb_iterations + 1``-th iteration, then RGB.
+
+Start: latent images are the shock-filtered blurred images, MDFs a delta at
+the identity pose, the COR the rig's (the optical centre unless the rig file
+gives a guess). The pose grid of the coarsest scale covers ``max_blur_px``;
+afterwards only the MDFs' support (dilated by ``support_dilation`` steps) is
+kept, within a scale and when going to the next one.
+
+The steps are passed in (:class:`Steps`), so that the normal-camera baseline
+and the ablations run the same driver with other steps or settings.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from .blur import LensBlur, WarpAdjoint
+from .camera import Rig, check_image_matches
+from .poses import PoseGrid, carry_support, pose_grid, splat_to_grid
+from .solve.cor import estimate_cor
+from .solve.depth import DEFAULT_DEPTH_BOUNDS, estimate_depth
+from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
+from .solve.mdf import ALPHA_BASE, LAMBDA3, estimate_mdf
+
+__all__ = ["LENSES", "Result", "Settings", "Steps", "deblur", "exposure_overlap"]
+
+LENSES = ("narrow", "wide")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Settings of DL-BMD; defaults are the paper's where it gives them (S2f).
+
+    Attributes
+    ----------
+    n_scales : int
+        Number of scales (S2f: 5).
+    iterations : int
+        Alternations per scale (S2f: 6).
+    scale_factor : float
+        Scale ``i`` is ``scale_factor^(i-1)`` of full size (S2f: ``1/sqrt(2)``).
+    max_blur_px : float
+        Largest blur (pixels, full size, on the longer lens) the pose grid covers
+        (S2f's timing example: 30 px).
+    max_roll_px : float or None
+        Largest roll motion at the image corner (pixels); default
+        ``max_blur_px / 4`` (our choice: hand shake rolls little, Köhler et al.).
+    lambda3 : float
+        MDF sparsity weight (S2f: 0.01).
+    alpha_base : float
+        DL-prior weight ``alpha_base^((9-i)/2)`` at scale ``i`` (S2f: 5).
+    prior : {"window", "plain", "none"}
+        ``"plain"``: the paper's ``alpha ||w_n - w_w||^2``; ``"window"``
+        (default): the same, weighted by the exposure windows' overlap
+        (intersection over union, 1 for equal windows); ``"none"``: no prior.
+    tv_weight : float
+        TV weight of the latent step for images in [0, 1] (S2f: 0.005).
+    estimate_cor : bool
+        Run the COR step (else the COR stays at its start).
+    model : {"dual-lens", "homography"}
+        ``"homography"`` is a normal camera (``l_b = l_c = 0``, no depth:
+        Remarks 1-3); it skips the depth and COR steps.
+    rgb_iterations : int
+        The last this-many iterations of the finest scale estimate RGB latent
+        images (S2f: grey until the final scale's 5th iteration).
+    tv_weight_intermediate : float
+        TV weight of the grey intermediate latent images (ours: 0.02; the
+        paper's 0.005 is used for the final RGB images). A stronger prior in
+        the intermediate images gives cleaner edges for the MDF step.
+    edge_prediction, shock_iterations, shock_sigma, keep_gradients
+        The MDF step sees the shock-filtered latent image, and only its
+        strongest ``keep_gradients`` share of gradients (Cho & Lee 2009).
+    fast_adjoint : bool
+        The latent step uses :class:`dualdeblur.blur.WarpAdjoint` (forward
+        warping for the adjoint: ~16x faster, same PSNR on the oracle).
+    cor_from_scale : int
+        The COR step runs from this scale index on (1 = full size); at the
+        coarsest scales the latent images are too poor to constrain it.
+    latent_max_iter, latent_cg_iter : int
+        ADMM and CG iterations of each latent step.
+    mdf_max_pixels, mdf_fraction, cor_max_pixels
+        Pixel budgets of the MDF and COR steps (speed).
+    support_threshold, support_dilation
+        MDF weights below ``support_threshold * max`` are dropped; the support
+        kept for the next estimate is dilated by ``support_dilation`` steps.
+    depth_bounds : (near, far) metres
+    seed : int, for the pixel subsampling of the MDF step
+    """
+
+    n_scales: int = 5
+    iterations: int = 6
+    scale_factor: float = 1.0 / math.sqrt(2.0)
+    max_blur_px: float = 30.0
+    max_roll_px: float | None = None
+    lambda3: float = LAMBDA3
+    alpha_base: float = ALPHA_BASE
+    prior: str = "window"
+    tv_weight: float = TV_WEIGHT
+    tv_weight_intermediate: float = 0.02
+    estimate_cor: bool = True
+    model: str = "dual-lens"
+    rgb_iterations: int = 2
+    mdf_max_pixels: int = 20000
+    mdf_fraction: float = 0.3
+    cor_max_pixels: int = 60000
+    support_threshold: float = 0.02
+    support_dilation: int = 1
+    depth_bounds: tuple[float, float] = DEFAULT_DEPTH_BOUNDS
+    latent_max_iter: int | None = 10
+    latent_cg_iter: int | None = 2
+    fast_adjoint: bool = True
+    edge_prediction: bool = True
+    shock_iterations: int = 5
+    shock_sigma: float = 0.7
+    keep_gradients: float = 0.1
+    cor_from_scale: int = 3
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.n_scales < 1 or self.iterations < 1:
+            raise ValueError("n_scales and iterations must be >= 1")
+        if not 0 < self.scale_factor < 1:
+            raise ValueError(f"scale_factor must be in (0, 1), got {self.scale_factor}")
+        if self.prior not in ("window", "plain", "none"):
+            raise ValueError(f"prior must be 'window', 'plain' or 'none', got {self.prior!r}")
+        if self.model not in ("dual-lens", "homography"):
+            raise ValueError(f"model must be 'dual-lens' or 'homography', got {self.model!r}")
+        if not (np.isfinite(self.max_blur_px) and self.max_blur_px > 0):
+            raise ValueError(f"max_blur_px must be > 0, got {self.max_blur_px}")
+
+    def scales(self) -> list[float]:
+        """Image scale of each level, coarse to fine (the last is 1)."""
+        return [self.scale_factor ** (i - 1) for i in range(self.n_scales, 0, -1)]
+
+
+@dataclass
+class Result:
+    """What :func:`deblur` returns (full-size, float32, conventions of DESIGN.md §5)."""
+
+    narrow: np.ndarray  # (H, W, 3) deblurred narrow image
+    wide: np.ndarray  # (H, W, 3) deblurred wide image
+    depth_narrow: np.ndarray  # (H, W) metres
+    depth_wide: np.ndarray  # (H, W) metres
+    depth_wide_measured: np.ndarray  # (H, W) bool: inside the narrow's field of view
+    poses: np.ndarray  # (N, 3) rotation vectors (radians)
+    mdf_narrow: np.ndarray  # (N,)
+    mdf_wide: np.ndarray  # (N,)
+    cor: np.ndarray  # (3,) metres, wide frame
+    timings: dict = field(default_factory=dict)  # stage -> seconds (all scales)
+    final_timings: dict = field(default_factory=dict)  # stage -> s, final scale, last iteration
+    history: list = field(default_factory=list)
+    settings: Settings | None = None
+
+
+def exposure_overlap(rig: Rig) -> float:
+    """Intersection over union of the two exposure windows (1 = equal, 0 = disjoint)."""
+    (a0, a1), (b0, b1) = rig.narrow.exposure, rig.wide.exposure
+    inter = max(0.0, min(a1, b1) - max(a0, b0))
+    union = max(a1, b1) - min(a0, b0)
+    return inter / union
+
+
+def _grey(img):
+    return img.mean(axis=2).astype(np.float32) if img.ndim == 3 else img.astype(np.float32)
+
+
+def _resize(img, lens):
+    h, w = lens.shape
+    if img.shape[:2] == (h, w):
+        return img.astype(np.float32)
+    interp = cv2.INTER_AREA if img.shape[0] > h else cv2.INTER_LINEAR
+    return cv2.resize(img, (w, h), interpolation=interp).astype(np.float32)
+
+
+# ----------------------------------------------------------------------- steps
+def depth_step(state, settings):
+    if settings.model == "homography":
+        return
+    est = estimate_depth(
+        _grey(state["latent"]["narrow"]),
+        _grey(state["latent"]["wide"]),
+        state["rig"],
+        depth_bounds=settings.depth_bounds,
+    )
+    state["depth"] = {"narrow": est.narrow, "wide": est.wide}
+    state["depth_wide_measured"] = est.wide_measured
+
+
+def cor_step(state, settings):
+    if settings.model == "homography" or not settings.estimate_cor:
+        return
+    if state["scale_index"] > settings.cor_from_scale:
+        return
+    grey = {k: _grey(state["latent"][k]) for k in LENSES}
+    cor, info = estimate_cor(
+        state["rig"],
+        grey,
+        state["blurred_grey"],
+        state["depth"],
+        state["grid"].poses,
+        state["mdf"],
+        state["rig"].cor,
+        max_pixels=settings.cor_max_pixels,
+    )
+    state["rig"] = state["rig"].with_cor(cor)
+    state["last"]["cor_info"] = info
+
+
+def mdf_step(state, settings):
+    grid = state["grid"]
+    alpha = 0.0
+    if settings.prior != "none":
+        alpha = settings.alpha_base ** ((9 - state["scale_index"]) / 2.0)
+        if settings.prior == "window":
+            alpha *= exposure_overlap(state["rig"])
+    for k, other in (("narrow", "wide"), ("wide", "narrow")):
+        op = _operator(state, k, grid.poses, state["mdf"][k], cache=False)
+        sharp = _grey(state["latent"][k])
+        if settings.edge_prediction:
+            sharp = shock_filter(
+                sharp, iterations=settings.shock_iterations, sigma=settings.shock_sigma
+            )
+        w, info = estimate_mdf(
+            op,
+            sharp,
+            state["blurred_grey"][k],
+            keep_gradients=settings.keep_gradients,
+            prior=state["mdf"][other],
+            alpha=alpha,
+            lam=settings.lambda3,
+            x0=state["mdf"][k],
+            max_pixels=settings.mdf_max_pixels,
+            fraction=settings.mdf_fraction,
+            border=4,
+            rng=settings.seed,
+        )
+        # drop the long tail of tiny weights (as kernel estimators do), keep the mass 1
+        w = np.where(w >= settings.support_threshold * w.max(), w, 0.0)
+        state["mdf"][k] = w / w.sum()
+        state["last"][f"mdf_info_{k}"] = info
+    # keep only the (dilated) support of both MDFs
+    new_grid, _ = carry_support(
+        grid,
+        state["mdf"]["narrow"] + state["mdf"]["wide"],
+        grid.step,
+        threshold=settings.support_threshold,
+        dilation=settings.support_dilation,
+        bounds=state["bounds"],
+    )
+    for k in LENSES:
+        state["mdf"][k] = _resplat(grid, state["mdf"][k], new_grid, settings)
+    state["grid"] = new_grid
+
+
+def latent_step(state, settings):
+    rgb = state["rgb"]
+    for k in LENSES:
+        blurred = state["blurred"][k] if rgb else state["blurred_grey"][k]
+        x0 = state["latent"][k]
+        if rgb and x0.ndim == 2:
+            x0 = _rgb_start(x0, state["blurred"][k])
+        elif not rgb and x0.ndim == 3:
+            x0 = _grey(x0)
+        op = _operator(state, k, state["grid"].poses, state["mdf"][k], cache=True, active=True)
+        if settings.fast_adjoint:
+            op = WarpAdjoint(op)
+        kw = {}
+        if settings.latent_max_iter is not None:
+            kw["max_iter"] = settings.latent_max_iter
+        if settings.latent_cg_iter is not None:
+            kw["cg_iter"] = settings.latent_cg_iter
+        weight = settings.tv_weight if rgb else settings.tv_weight_intermediate
+        state["latent"][k] = np.clip(
+            tv_deblur(op, blurred, tv_weight=weight, x0=x0, **kw), 0, 1
+        ).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class Steps:
+    """The step functions of one alternation, run in this order (strategy pattern)."""
+
+    depth: Callable = depth_step
+    cor: Callable = cor_step
+    mdf: Callable = mdf_step
+    latent: Callable = latent_step
+
+    def items(self):
+        return (
+            ("depth", self.depth),
+            ("cor", self.cor),
+            ("mdf", self.mdf),
+            ("latent", self.latent),
+        )
+
+
+def _rgb_start(grey_latent, blurred_rgb):
+    """An RGB start from a grey latent image: add the blurred image's chroma."""
+    return np.clip(blurred_rgb - _grey(blurred_rgb)[..., None] + grey_latent[..., None], 0, 1)
+
+
+def _resplat(grid: PoseGrid, w, new_grid: PoseGrid, settings) -> np.ndarray:
+    w = np.asarray(w, np.float64)
+    act = w > 0
+    out = splat_to_grid(grid.poses[act], w[act], new_grid)
+    s = out.sum()
+    return out / s if s > 0 else new_grid.delta()
+
+
+def _operator(state, k, poses, mdf, *, cache: bool, active: bool = False) -> LensBlur:
+    rig = state["rig"]
+    depth = state["depth"][k]
+    if active:
+        keep = np.asarray(mdf) > 0
+        poses, mdf = poses[keep], np.asarray(mdf)[keep]
+    if state["model"] == "homography":
+        return LensBlur(rig.lens(k), depth, poses, mdf, np.zeros(3), cache_maps=cache)
+    return LensBlur.from_rig(rig, k, depth, poses, mdf, cache_maps=cache)
+
+
+# ----------------------------------------------------------------------- driver
+def _check_inputs(narrow, wide, rig):
+    if not isinstance(rig, Rig):
+        raise TypeError(f"rig must be a dualdeblur.camera.Rig, got {type(rig).__name__}")
+    out = {}
+    for k, img in (("narrow", narrow), ("wide", wide)):
+        a = np.asarray(img)
+        if a.ndim == 2:
+            a = np.repeat(a[..., None], 3, axis=2)
+        if a.ndim != 3 or a.shape[2] != 3:
+            raise ValueError(f"{k} image must be (H, W, 3) RGB or (H, W) grey, got {a.shape}")
+        check_image_matches(rig.lens(k), a.shape, f"{k} image")
+        a = a.astype(np.float32)
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{k} image has NaN or inf values")
+        if a.min() < -1e-3 or a.max() > 1 + 1e-3:
+            raise ValueError(f"{k} image must be in [0, 1], got [{a.min():.3g}, {a.max():.3g}]")
+        out[k] = np.clip(a, 0, 1)
+    return out
+
+
+def deblur(
+    narrow,
+    wide,
+    rig: Rig,
+    *,
+    settings: Settings | None = None,
+    steps: Steps | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Result:
+    """Blind deblurring of a dual-lens pair (DL-BMD).
+
+    Parameters
+    ----------
+    narrow, wide : (H, W, 3) float32 in [0, 1]
+        The blurred images; their sizes must match ``rig``'s lenses.
+    rig : Rig
+        Lenses, baseline and exposure windows; ``rig.cor`` is the COR's start.
+    settings : Settings, optional
+    steps : Steps, optional
+        Step functions (default: DL-BMD's).
+    progress : callable(str), optional
+        Called with one line per scale/iteration/stage.
+
+    Returns
+    -------
+    Result
+    """
+    settings = settings or Settings()
+    steps = steps or Steps()
+    say = progress or (lambda msg: None)
+    images = _check_inputs(narrow, wide, rig)
+    roll = settings.max_roll_px if settings.max_roll_px is not None else settings.max_blur_px / 4
+    timings = {name: 0.0 for name, _ in steps.items()}
+    history = []
+    state: dict = {"model": settings.model, "last": {}}
+    scales = settings.scales()
+    t_start = time.perf_counter()
+    for si, scale in enumerate(scales):
+        scale_index = len(scales) - si  # paper's i: 1 = full size
+        rig_s = replace(rig.scaled(scale), cor=state["rig"].cor if "rig" in state else rig.cor)
+        state["rig"] = rig_s
+        state["scale_index"] = scale_index
+        state["blurred"] = {k: _resize(images[k], rig_s.lens(k)) for k in LENSES}
+        state["blurred_grey"] = {k: _grey(state["blurred"][k]) for k in LENSES}
+        bounds = pose_grid(rig, settings.max_blur_px, scale=scale, max_roll_px=roll)
+        state["bounds"] = bounds
+        if si == 0:
+            state["grid"] = bounds
+            state["mdf"] = {k: bounds.delta() for k in LENSES}
+            state["latent"] = {k: shock_filter(state["blurred_grey"][k]) for k in LENSES}
+            inf = {k: np.full(rig_s.lens(k).shape, np.inf, np.float32) for k in LENSES}
+            state["depth"] = inf
+            state["depth_wide_measured"] = np.zeros(rig_s.wide.shape, bool)
+            if settings.model != "homography":
+                # depth from the blurred pair (thesis §5.4)
+                saved = state["latent"]
+                state["latent"] = state["blurred_grey"]
+                steps.depth(state, settings)
+                state["latent"] = saved
+        else:
+            grid, w_sum = state["grid"], state["mdf"]["narrow"] + state["mdf"]["wide"]
+            new_grid, _ = carry_support(
+                grid,
+                w_sum,
+                bounds.step,
+                threshold=settings.support_threshold,
+                dilation=settings.support_dilation,
+                bounds=bounds,
+            )
+            state["mdf"] = {k: _resplat(grid, state["mdf"][k], new_grid, settings) for k in LENSES}
+            state["grid"] = new_grid
+            state["latent"] = {k: _resize(state["latent"][k], rig_s.lens(k)) for k in LENSES}
+            state["depth"] = {
+                k: cv2.resize(
+                    state["depth"][k], rig_s.lens(k).shape[::-1], interpolation=cv2.INTER_NEAREST
+                )
+                for k in LENSES
+            }
+            state["depth_wide_measured"] = cv2.resize(
+                state["depth_wide_measured"].astype(np.uint8),
+                rig_s.wide.shape[::-1],
+                interpolation=cv2.INTER_NEAREST,
+            ).astype(bool)
+        for it in range(1, settings.iterations + 1):
+            last_scale = si == len(scales) - 1
+            state["rgb"] = last_scale and it > settings.iterations - settings.rgb_iterations
+            state["last"] = {}
+            rec = {"scale": scale_index, "iteration": it, "size": rig_s.narrow.shape}
+            for name, fn in steps.items():
+                t = time.perf_counter()
+                fn(state, settings)
+                dt = time.perf_counter() - t
+                timings[name] += dt
+                rec[f"t_{name}"] = dt
+            rec.update(
+                n_poses=len(state["grid"]), cor=state["rig"].cor.tolist(), rgb=bool(state["rgb"])
+            )
+            history.append(rec)
+            say(
+                f"scale {scale_index} ({rig_s.narrow.width}x{rig_s.narrow.height}) iteration "
+                f"{it}/{settings.iterations}: "
+                + ", ".join(f"{n} {rec['t_' + n]:.2f}s" for n, _ in steps.items())
+                + f"; {len(state['grid'])} poses, COR "
+                f"{np.round(state['rig'].cor, 3).tolist()} m"
+            )
+    timings["total"] = time.perf_counter() - t_start
+    final = {n: history[-1][f"t_{n}"] for n, _ in steps.items()}
+    out = {k: state["latent"][k] for k in LENSES}
+    for k in LENSES:
+        if out[k].ndim == 2:
+            out[k] = _rgb_start(out[k], images[k])
+    return Result(
+        narrow=out["narrow"],
+        wide=out["wide"],
+        depth_narrow=state["depth"]["narrow"],
+        depth_wide=state["depth"]["wide"],
+        depth_wide_measured=state["depth_wide_measured"],
+        poses=state["grid"].poses,
+        mdf_narrow=state["mdf"]["narrow"],
+        mdf_wide=state["mdf"]["wide"],
+        cor=state["rig"].cor.copy(),
+        timings=timings,
+        final_timings=final,
+        history=history,
+        settings=settings,
+    )
+
+
+def settings_dict(settings: Settings) -> dict:
+    """Settings as a JSON-friendly dict."""
+    d = asdict(settings)
+    d["depth_bounds"] = list(d["depth_bounds"])
+    return d

@@ -1,0 +1,341 @@
+"""MDF step: non-negative LASSO with the dual-lens prior (Eq. S11, thesis 5.18-5.19).
+
+For one lens, with the other lens's current MDF ``w~`` as prior::
+
+    min_w  ||A w - b||^2 + alpha ||w - w~||^2 + lambda3 ||w||_1      s.t. w >= 0
+
+``A``'s columns are the current latent image's gradients warped to each pose of
+the grid (:meth:`dualdeblur.blur.LensBlur.warp_stack`), ``b`` the blurred
+image's gradients (estimation on gradients improves the conditioning, Cho & Lee
+2009), on a subset of pixels. In Gram form (thesis Eq. 5.19) the prior costs
+nothing: ``C = A^T A + alpha I``, ``d = A^T b + alpha w~`` and the problem is
+``min_w w^T C w - 2 d^T w + lambda3 sum(w)`` over ``w >= 0`` (for ``w >= 0``
+the l1 norm is the sum). We solve it with FISTA (Beck & Teboulle 2009) with
+adaptive restart and a KKT-residual convergence test
+(:func:`nonneg_lasso_gram`), an accelerated proximal method.
+
+Scaling. The paper's weights (S2f: ``lambda3 = 0.01``, ``alpha = 5^((9-i)/2)``
+at scale ``i``, 1 = full size) are for data terms summed over all pixels of
+the scale. We estimate on a subset of strong-gradient pixels and rescale the
+Gram matrix by ``sum over all pixels |grad B|^2 / sum over the subset``, so the
+data term keeps the size it would have over the whole image.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "LAMBDA3",
+    "MdfInfo",
+    "estimate_mdf",
+    "image_gradients",
+    "mdf_system",
+    "nonneg_lasso_gram",
+    "project_simplex",
+    "prior_weight",
+    "select_pixels",
+]
+
+#: Sparsity weight of the MDF (S2f: "sparsity regularization (lambda3) as 0.01").
+LAMBDA3 = 0.01
+#: Base of the DL-prior weight schedule: ``alpha = 5^((9-i)/2)`` at scale ``i`` (S2f).
+ALPHA_BASE = 5.0
+
+
+def prior_weight(scale_index: int, base: float = ALPHA_BASE) -> float:
+    """DL-prior weight at scale ``scale_index`` (1 = full size): ``base^((9 - i) / 2)`` (S2f)."""
+    if scale_index < 1:
+        raise ValueError(f"scale index counts from 1 (full size), got {scale_index}")
+    return float(base) ** ((9 - scale_index) / 2.0)
+
+
+def image_gradients(image) -> np.ndarray:
+    """(H, W, 2) float32 forward differences ``(d/dx, d/dy)`` of a grey image.
+
+    The differences are 0 on the last column / row.
+    """
+    img = np.asarray(image, np.float32)
+    if img.ndim != 2:
+        raise ValueError(f"MDF estimation works on grey (H, W) images, got shape {img.shape}")
+    g = np.zeros(img.shape + (2,), np.float32)
+    g[:, :-1, 0] = img[:, 1:] - img[:, :-1]
+    g[:-1, :, 1] = img[1:, :] - img[:-1, :]
+    return g
+
+
+def select_pixels(
+    grad,
+    *,
+    bins=(8, 8),
+    fraction: float = 0.3,
+    max_pixels: int = 20000,
+    border: int = 0,
+    rng=None,
+) -> np.ndarray:
+    """Strong-gradient pixels in every spatial bin (so that every region constrains).
+
+    Parameters
+    ----------
+    grad : (H, W, 2) gradients
+    bins : (nx, ny) spatial bins
+    fraction : float in (0, 1], the share of each bin's pixels kept (largest |grad|)
+    max_pixels : int, cap on the total (random subsample if over, seeded)
+    border : int, pixels to ignore at the image border (replicated-border mismatch)
+    rng : seed or Generator
+
+    Returns
+    -------
+    (M,) int64 flat pixel indices, sorted.
+    """
+    if not 0 < fraction <= 1:
+        raise ValueError(f"fraction must be in (0, 1], got {fraction}")
+    mag = np.hypot(grad[..., 0], grad[..., 1])
+    h, w = mag.shape
+    b = int(max(0, border))
+    if 2 * b >= min(h, w):
+        b = 0
+    keep = np.zeros((h, w), bool)
+    ys = np.linspace(b, h - b, bins[1] + 1).astype(int)
+    xs = np.linspace(b, w - b, bins[0] + 1).astype(int)
+    for y0, y1 in zip(ys[:-1], ys[1:], strict=True):
+        for x0, x1 in zip(xs[:-1], xs[1:], strict=True):
+            cell = mag[y0:y1, x0:x1]
+            if cell.size == 0:
+                continue
+            k = max(1, int(round(fraction * cell.size)))
+            thr = np.partition(cell.ravel(), cell.size - k)[cell.size - k]
+            keep[y0:y1, x0:x1] |= (cell >= thr) & (cell > 0)
+    idx = np.flatnonzero(keep)
+    if idx.size > max_pixels:
+        rng = np.random.default_rng(rng)
+        idx = np.sort(rng.choice(idx, size=max_pixels, replace=False))
+    return idx
+
+
+def mdf_system(op, latent, blurred, pixels=None, *, keep_gradients: float = 1.0, **select_kw):
+    """Gram system of the MDF step on gradients.
+
+    Parameters
+    ----------
+    op : LensBlur
+        Operator whose ``poses`` are the pose grid (its MDF is ignored).
+    latent, blurred : (H, W) float grey images
+    pixels : (M,) flat indices, optional; default :func:`select_pixels` on the
+        latent's gradients.
+    keep_gradients : float in (0, 1]
+        Keep only this share of the latent's gradients (the strongest), zeroing
+        the rest: the edge prediction of Cho & Lee (2009), which keeps the
+        alternation away from the no-blur solution.
+
+    Returns
+    -------
+    C : (N, N) float64, ``s A^T A``
+    d : (N,) float64, ``s A^T b``
+    info : dict with ``pixels`` and the scale ``s``.
+    """
+    gl = image_gradients(latent)
+    gb = image_gradients(blurred)
+    if not 0 < keep_gradients <= 1:
+        raise ValueError(f"keep_gradients must be in (0, 1], got {keep_gradients}")
+    if keep_gradients < 1:
+        mag = np.hypot(gl[..., 0], gl[..., 1])
+        thr = np.quantile(mag, 1.0 - keep_gradients)
+        gl = np.where((mag >= thr)[..., None], gl, 0.0).astype(np.float32)
+    if pixels is None:
+        pixels = select_pixels(gl, **select_kw)
+    if len(pixels) == 0:
+        raise ValueError("no pixel with a gradient: the latent image is flat")
+    A = op.warp_stack(gl, pixels)  # (M, 2, N)
+    m, _, n = A.shape
+    A = A.reshape(m * 2, n).astype(np.float64)
+    bvec = gb.reshape(-1, 2)[pixels].reshape(-1).astype(np.float64)
+    total = float(np.sum(gb.astype(np.float64) ** 2))
+    part = float(np.sum(bvec**2))
+    s = total / part if part > 0 else 1.0
+    C = s * (A.T @ A)
+    d = s * (A.T @ bvec)
+    return C, d, {"pixels": pixels, "scale": s}
+
+
+@dataclass(frozen=True)
+class MdfInfo:
+    """Convergence record of :func:`nonneg_lasso_gram`."""
+
+    iterations: int
+    converged: bool
+    kkt_residual: float
+    objective: float
+
+
+def _lipschitz(C: np.ndarray, iters: int = 60) -> float:
+    n = C.shape[0]
+    v = np.ones(n) / np.sqrt(n)
+    lam = 0.0
+    for _ in range(iters):
+        u = C @ v
+        lam = float(np.linalg.norm(u))
+        if lam == 0:
+            return 1.0
+        v = u / lam
+    return 2.0 * lam * 1.05
+
+
+def project_simplex(v) -> np.ndarray:
+    """Euclidean projection onto the probability simplex ``{w >= 0, sum w = 1}``.
+
+    Sort-based algorithm of Duchi et al. (ICML 2008), ``O(N log N)``.
+    """
+    v = np.asarray(v, np.float64)
+    u = np.sort(v)[::-1]
+    css = np.cumsum(u)
+    k = np.arange(1, v.size + 1)
+    rho = np.flatnonzero(u * k > css - 1.0)[-1]
+    theta = (css[rho] - 1.0) / (rho + 1.0)
+    return np.maximum(v - theta, 0.0)
+
+
+def nonneg_lasso_gram(
+    C,
+    d,
+    *,
+    lam: float = LAMBDA3,
+    x0=None,
+    max_iter: int = 3000,
+    tol: float = 1e-6,
+    simplex: bool = False,
+) -> tuple[np.ndarray, MdfInfo]:
+    """Solve ``min_w w^T C w - 2 d^T w + lam * sum(w)`` over ``w >= 0`` by FISTA.
+
+    Parameters
+    ----------
+    C : (N, N) symmetric positive semi-definite
+    d : (N,)
+    lam : float >= 0, l1 weight (for ``w >= 0`` the l1 norm is ``sum(w)``)
+    x0 : (N,) optional warm start (projected onto the feasible set)
+    max_iter : int
+    tol : float
+        Stop when the gradient mapping ``L ||w - P(w - grad / L)||_inf`` (the
+        KKT residual of a projected method; ``P`` the projection onto the
+        feasible set) is below ``tol * max(1, ||2 d||_inf)``.
+    simplex : bool
+        Constrain ``w`` to the probability simplex (``w >= 0, sum w = 1``):
+        an MDF is a distribution of the exposure over poses. ``lam`` then adds
+        a constant and has no effect.
+
+    Returns
+    -------
+    w : (N,) float64
+    info : MdfInfo
+
+    Notes
+    -----
+    FISTA (Beck & Teboulle 2009) with step ``1/L``, ``L = 2 lambda_max(C)``
+    (power iteration), and adaptive restart (O'Donoghue & Candes 2015).
+    """
+    C = np.asarray(C, np.float64)
+    d = np.asarray(d, np.float64).reshape(-1)
+    n = d.shape[0]
+    if C.shape != (n, n):
+        raise ValueError(f"C must be ({n}, {n}) for d of length {n}, got {C.shape}")
+    if lam < 0:
+        raise ValueError(f"lam must be >= 0, got {lam}")
+    proj = project_simplex if simplex else (lambda v: np.maximum(v, 0.0))
+    L = _lipschitz(C)
+    step = 1.0 / L
+    if x0 is None:
+        w = proj(np.full(n, 1.0 / n))
+    else:
+        w = proj(np.asarray(x0, np.float64).reshape(n))
+    y, t = w.copy(), 1.0
+    scale = tol * max(1.0, float(np.abs(2 * d).max(initial=0.0)))
+
+    def grad(v):
+        return 2.0 * (C @ v - d) + lam
+
+    res = np.inf
+    it = 0
+    for it in range(1, max_iter + 1):
+        w_new = proj(y - step * grad(y))
+        if np.dot(y - w_new, w_new - w) > 0:  # adaptive restart
+            t = 1.0
+            w_new = proj(w - step * grad(w))
+        t_new = 0.5 * (1 + np.sqrt(1 + 4 * t * t))
+        y = w_new + ((t - 1) / t_new) * (w_new - w)
+        w, t = w_new, t_new
+        if it % 10 == 0 or it == max_iter:
+            res = float(L * np.abs(w - proj(w - step * grad(w))).max(initial=0.0))
+            if res <= scale:
+                break
+    obj = float(w @ C @ w - 2 * d @ w + lam * w.sum())
+    return w, MdfInfo(it, res <= scale, res, obj)
+
+
+def estimate_mdf(
+    op,
+    latent,
+    blurred,
+    *,
+    prior=None,
+    alpha: float = 0.0,
+    lam: float = LAMBDA3,
+    x0=None,
+    pixels=None,
+    constraint: str = "simplex",
+    keep_gradients: float = 1.0,
+    **select_kw,
+) -> tuple[np.ndarray, dict]:
+    """One MDF step (Eq. S11): the MDF of one lens given its latent image.
+
+    Parameters
+    ----------
+    op : LensBlur
+        Operator of this lens; its ``poses`` are the pose grid.
+    latent, blurred : (H, W) float32 grey images
+    prior : (N,) optional, the other lens's MDF on the same grid (``w~``)
+    alpha : float, DL-prior weight (:func:`prior_weight`); 0 disables it
+    lam : float, sparsity weight (:data:`LAMBDA3`)
+    x0 : (N,) optional warm start
+    pixels : optional flat pixel indices (default: strong gradients per bin)
+    constraint : {"simplex", "lasso"}
+        ``"simplex"`` (default): ``w >= 0, sum w = 1`` — an MDF is the
+        fraction of the exposure spent at each pose, so it is a distribution;
+        ``lam`` then has no effect (the l1 norm is 1). ``"lasso"``: the
+        paper's literal non-negative LASSO with ``lam``, rescaled to sum 1
+        afterwards. On gradients the grid cannot represent a continuous
+        motion exactly and the free LASSO inflates the mass to make up for it
+        (1.36 on the motorcycle capture), which the rescaling then loses:
+        reblur PSNR 30.6 dB against 43.9 dB with the simplex (docs/mdf.md).
+
+    Returns
+    -------
+    mdf : (N,) float64
+    info : dict (solver record, pixel count, Gram scale)
+    """
+    n = len(op.poses)
+    if prior is not None:
+        prior = np.asarray(prior, np.float64).reshape(-1)
+        if prior.shape[0] != n:
+            raise ValueError(f"prior has {prior.shape[0]} weights but the grid has {n} poses")
+    if alpha < 0:
+        raise ValueError(f"alpha must be >= 0, got {alpha}")
+    C, d, sysinfo = mdf_system(
+        op, latent, blurred, pixels, keep_gradients=keep_gradients, **select_kw
+    )
+    if prior is not None and alpha > 0:
+        C = C + alpha * np.eye(n)
+        d = d + alpha * prior
+    if constraint not in ("simplex", "lasso"):
+        raise ValueError(f"constraint must be 'simplex' or 'lasso', got {constraint!r}")
+    w, info = nonneg_lasso_gram(C, d, lam=lam, x0=x0, simplex=constraint == "simplex")
+    total = w.sum()
+    if total > 0:
+        w = w / total
+    return w, {
+        "solver": info,
+        "n_pixels": int(len(sysinfo["pixels"])),
+        "gram_scale": sysinfo["scale"],
+        "mass": float(total),
+    }

@@ -1,0 +1,237 @@
+import cv2
+import numpy as np
+import pytest
+from skimage import data
+
+from dualdeblur.blur import LensBlur
+from dualdeblur.camera import Lens
+from dualdeblur.solve.latent import (
+    TV_WEIGHT,
+    BlurOperator,
+    conjugate_gradient,
+    gradient,
+    gradient_adjoint,
+    shock_filter,
+    total_variation,
+    tv_deblur,
+)
+
+BORDER = 8
+
+
+class Identity:
+    def forward(self, x):
+        return np.asarray(x, np.float32)
+
+    def adjoint(self, y):
+        return np.asarray(y, np.float32)
+
+
+def _psnr(x, ref):
+    s = slice(BORDER, -BORDER)
+    return 10 * np.log10(1.0 / np.mean((x[s, s].astype(np.float64) - ref[s, s]) ** 2))
+
+
+def _sharp(rgb=False):
+    """A natural image, 96x64 (W x H), float32 in [0, 1]."""
+    if rgb:
+        img = data.astronaut()
+    else:
+        img = data.camera()
+    img = cv2.resize(img.astype(np.float32) / 255.0, (96, 64), interpolation=cv2.INTER_AREA)
+    return np.clip(img, 0.0, 1.0)
+
+
+def _operator(two_layers=False):
+    """~6 px curved shake on a 96x64 lens with f = 100 px."""
+    lens = Lens(96, 64, 100.0)
+    t = np.linspace(0.0, 1.0, 9)
+    poses = np.stack([0.03 * np.sin(2.0 * t), 0.06 * t - 0.03, 0.01 * t * t], axis=1)
+    depth = np.full(lens.shape, 1.0)
+    if two_layers:
+        depth[:, 48:] = 0.5
+    return LensBlur(lens, depth, poses, np.full(9, 1 / 9), np.array([0.0, 0.05, -0.1]))
+
+
+# ------------------------------------------------------------------ gradient
+@pytest.mark.parametrize("dtype, rtol", [(np.float32, 1e-5), (np.float64, 1e-12)])
+@pytest.mark.parametrize("shape", [(48, 64), (48, 64, 3)])
+def test_gradient_adjoint_dot_test(dtype, rtol, shape):
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal(shape).astype(dtype)
+    g = rng.standard_normal((2,) + shape).astype(dtype)
+    gx = gradient(x)
+    gtg = gradient_adjoint(g)
+    assert gx.shape == (2,) + shape and gx.dtype == dtype
+    assert gtg.shape == shape and gtg.dtype == dtype
+    lhs = np.vdot(gx.astype(np.float64), g.astype(np.float64))
+    rhs = np.vdot(x.astype(np.float64), gtg.astype(np.float64))
+    assert abs(lhs - rhs) / abs(lhs) < rtol
+
+
+def test_gradient_axes_and_boundary():
+    x = np.zeros((48, 64))
+    x[:, 40:] = 1.0  # vertical edge: horizontal difference only
+    g = gradient(x)
+    assert g[0, :, 39].tolist() == [1.0] * 48 and np.count_nonzero(g[0]) == 48
+    assert not np.any(g[1])
+    y = np.arange(48.0)[:, None] * np.ones((1, 64))
+    g = gradient(y)
+    assert np.all(g[1, :-1] == 1.0) and np.all(g[1, -1] == 0.0) and not np.any(g[0])
+
+
+def test_total_variation():
+    assert total_variation(np.full((48, 64, 3), 0.3)) == 0.0
+    x = np.zeros((48, 64))
+    x[:, 40:] = 1.0
+    assert total_variation(x) == pytest.approx(48.0)
+    rgb = np.repeat(x[..., None], 3, axis=2)
+    assert total_variation(rgb) == pytest.approx(3 * 48.0)
+    assert total_variation(rgb, vectorial=True) == pytest.approx(np.sqrt(3) * 48.0)
+
+
+# ------------------------------------------------------------------ CG
+def test_conjugate_gradient_solves_spd_system():
+    rng = np.random.default_rng(5)
+    q = rng.standard_normal((30, 30))
+    a = q.T @ q + 0.5 * np.eye(30)
+    x_true = rng.standard_normal((5, 6))
+    b = (a @ x_true.ravel()).reshape(5, 6)
+    x, n = conjugate_gradient(
+        lambda v: (a @ v.ravel()).reshape(v.shape), b, np.zeros_like(b), max_iter=200, tol=1e-10
+    )
+    np.testing.assert_allclose(x, x_true, rtol=1e-6, atol=1e-7)
+    assert 0 < n <= 200
+    # warm start at the solution: nothing to do
+    _, n0 = conjugate_gradient(
+        lambda v: (a @ v.ravel()).reshape(v.shape), b, x_true, max_iter=5, tol=1e-6
+    )
+    assert n0 == 0
+
+
+def test_conjugate_gradient_errors():
+    with pytest.raises(ValueError, match=r"x0 must have the shape of b \(3,\), got \(4,\)"):
+        conjugate_gradient(lambda v: v, np.ones(3), np.ones(4), max_iter=3, tol=1e-3)
+    with pytest.raises(ValueError, match="tol must be > 0"):
+        conjugate_gradient(lambda v: v, np.ones(3), np.ones(3), max_iter=3, tol=0.0)
+
+
+# ------------------------------------------------------------------ TV-ADMM
+def test_lensblur_is_a_blur_operator():
+    assert isinstance(_operator(), BlurOperator)
+    assert TV_WEIGHT == 0.005
+
+
+def test_identity_operator_denoises():
+    rng = np.random.default_rng(11)
+    clean = _sharp()
+    noisy = (clean + rng.normal(0, 0.05, clean.shape)).astype(np.float32)
+    out = tv_deblur(Identity(), noisy, tv_weight=0.03)
+    assert out.dtype == np.float32 and out.shape == noisy.shape
+    assert total_variation(out) < 0.5 * total_variation(noisy)
+    assert _psnr(out, clean) > _psnr(noisy, clean) + 3.0
+
+
+def test_huge_weight_gives_nearly_constant():
+    rng = np.random.default_rng(12)
+    noisy = (_sharp() + rng.normal(0, 0.05, (64, 96))).astype(np.float32)
+    out = tv_deblur(Identity(), noisy, tv_weight=1e3, max_iter=50, cg_iter=20)
+    assert np.std(out) < 0.02 * np.std(noisy)
+    assert np.mean(out) == pytest.approx(np.mean(noisy), abs=1e-3)
+
+
+def test_convergence_test_stops_early_and_callback():
+    rng = np.random.default_rng(13)
+    noisy = (_sharp() + rng.normal(0, 0.05, (64, 96))).astype(np.float32)
+    seen = []
+
+    def cb(k, latent, info):
+        seen.append((k, info["primal_residual"] <= info["eps_primal"]))
+
+    tv_deblur(Identity(), noisy, tv_weight=0.03, max_iter=500, tol=1e-2, callback=cb)
+    assert 1 < len(seen) < 500 and seen[-1][1]
+    stopped = []
+    tv_deblur(Identity(), noisy, max_iter=50, callback=lambda k, x, i: stopped.append(k) or k == 3)
+    assert stopped == [1, 2, 3]
+
+
+@pytest.mark.parametrize("rgb, two_layers", [(False, False), (True, True)])
+def test_non_blind_recovery_gains_5db(rgb, two_layers):
+    rng = np.random.default_rng(21)
+    op = _operator(two_layers)
+    sharp = _sharp(rgb)
+    blurred = op.forward(sharp) + rng.normal(0, 0.005, sharp.shape).astype(np.float32)
+    out = tv_deblur(op, blurred)
+    assert out.shape == blurred.shape and out.dtype == np.float32
+    assert _psnr(out, sharp) >= _psnr(blurred, sharp) + 5.0
+
+
+def test_warm_start_from_the_answer_stays():
+    rng = np.random.default_rng(22)
+    op = _operator()
+    sharp = _sharp()
+    blurred = op.forward(sharp) + rng.normal(0, 0.005, sharp.shape).astype(np.float32)
+    ref = tv_deblur(op, blurred, max_iter=40)
+    again = tv_deblur(op, blurred, x0=ref, max_iter=10)
+    assert abs(_psnr(again, sharp) - _psnr(ref, sharp)) < 0.2
+    assert np.sqrt(np.mean((again - ref) ** 2)) < 0.01
+
+
+def test_tv_deblur_errors():
+    op = _operator()
+    good = np.zeros((64, 96), np.float32)
+    with pytest.raises(ValueError, match=r"operator is for \(64, 96\).*shape \(48, 64\)"):
+        tv_deblur(op, np.zeros((48, 64), np.float32))
+    bad = good.copy()
+    bad[3, 4] = np.nan
+    with pytest.raises(ValueError, match="blurred has NaN"):
+        tv_deblur(op, bad)
+    with pytest.raises(ValueError, match="x0 has NaN"):
+        tv_deblur(op, good, x0=bad)
+    with pytest.raises(ValueError, match=r"x0 must have the shape of blurred \(64, 96\), got"):
+        tv_deblur(op, good, x0=np.zeros((64, 96, 3)))
+    with pytest.raises(ValueError, match=r"must be \(H, W\) or \(H, W, C\), got shape \(64,\)"):
+        tv_deblur(op, np.zeros(64))
+    with pytest.raises(ValueError, match="rho must be finite and > 0"):
+        tv_deblur(op, good, rho=0.0)
+    with pytest.raises(ValueError, match="tv_weight must be finite and >= 0"):
+        tv_deblur(op, good, tv_weight=-1.0)
+    with pytest.raises(ValueError, match="cg_iter must be an integer >= 1"):
+        tv_deblur(op, good, cg_iter=0)
+    with pytest.raises(TypeError, match="must have .forward"):
+        tv_deblur(object(), good)
+
+    class Cropping(Identity):
+        def adjoint(self, y):
+            return np.asarray(y)[:-1]
+
+    with pytest.raises(ValueError, match=r"op.adjoint returned shape \(63, 96\)"):
+        tv_deblur(Cropping(), good)
+
+
+# ------------------------------------------------------------------ shock filter
+@pytest.mark.parametrize("channels", [None, 3])
+def test_shock_filter_sharpens_and_keeps_range(channels):
+    x = np.zeros((48, 64), np.float32)
+    x[:, 30:] = 1.0
+    x[20:, :] *= 0.6
+    blurred = cv2.GaussianBlur(x, (0, 0), 2.0)
+    if channels:
+        blurred = np.stack([blurred, 0.5 * blurred, 1.0 - blurred], axis=2)
+    out = shock_filter(blurred)
+    assert out.shape == blurred.shape and out.dtype == np.float32
+    assert out.min() >= 0.0 and out.max() <= 1.0
+    energy = lambda im: float(np.sum(gradient(im) ** 2))  # noqa: E731
+    assert energy(out) > 1.5 * energy(blurred)
+    # the step stays where the edge was (between columns 29 and 30)
+    row = out[10, :, 0] if channels else out[10]
+    assert row[26] < 0.1 and row[33] > 0.9
+
+
+def test_shock_filter_errors():
+    with pytest.raises(ValueError, match=r"dt must be in \(0, 0.5\]"):
+        shock_filter(np.zeros((8, 8)), dt=1.0)
+    with pytest.raises(ValueError, match="image has NaN"):
+        shock_filter(np.full((8, 8), np.nan))
+    with pytest.raises(ValueError, match="iterations must be an integer >= 0"):
+        shock_filter(np.zeros((8, 8)), iterations=-1)

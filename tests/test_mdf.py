@@ -1,0 +1,120 @@
+import cv2
+import numpy as np
+import pytest
+import skimage.data
+from scipy.optimize import nnls
+
+from dualdeblur.blur import LensBlur
+from dualdeblur.camera import Lens, Rig
+from dualdeblur.poses import pose_grid
+from dualdeblur.solve.mdf import (
+    estimate_mdf,
+    image_gradients,
+    nonneg_lasso_gram,
+    prior_weight,
+    project_simplex,
+    select_pixels,
+)
+
+
+@pytest.fixture
+def problem():
+    img = cv2.resize(
+        skimage.data.camera().astype(np.float32) / 255, (96, 64), interpolation=cv2.INTER_AREA
+    )
+    lens = Lens(96, 64, 100.0, name="narrow")
+    rig = Rig(lens, Lens(96, 64, 50.0, name="wide"))
+    grid = pose_grid(rig, 4, max_roll_px=1)
+    true = np.zeros(len(grid))
+    for idx, wt in [
+        ([0, 0, 0], 0.3),
+        ([1, 0, 0], 0.25),
+        ([2, 1, 0], 0.2),
+        ([3, 1, 0], 0.15),
+        ([3, 2, 1], 0.1),
+    ]:
+        true[grid.lookup([idx])[0]] = wt
+    depth = np.full(lens.shape, 1.0)
+    depth[:, 48:] = 0.5
+    op = LensBlur(lens, depth, grid.poses, true, np.array([0, 0.05, -0.1]))
+    rng = np.random.default_rng(0)
+    blurred = op.forward(img) + rng.normal(0, 0.002, img.shape).astype(np.float32)
+    return op, img, blurred, true, grid
+
+
+def test_mdf_step_recovers_a_known_mdf(problem):
+    op, img, blurred, true, grid = problem
+    w, info = estimate_mdf(op, img, blurred, border=6)
+    assert info["solver"].converged
+    assert w.sum() == pytest.approx(1.0)
+    assert np.abs(w - true).sum() < 0.1
+    np.testing.assert_allclose(w @ grid.poses, true @ grid.poses, atol=0.05 * grid.step.max())
+
+
+def test_prior_pulls_towards_the_other_mdf(problem):
+    op, img, blurred, true, grid = problem
+    other = grid.delta()
+    w0, _ = estimate_mdf(op, img, blurred, border=6)
+    w1, _ = estimate_mdf(op, img, blurred, prior=other, alpha=1e4, border=6)
+    assert np.abs(w1 - other).sum() < np.abs(w0 - other).sum()
+    assert w1[grid.identity_index()] > 0.9
+
+
+def test_solver_matches_nnls():
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(60, 12))
+    x = np.abs(rng.normal(size=12)) * (rng.random(12) > 0.5)
+    b = A @ x + 0.01 * rng.normal(size=60)
+    w, info = nonneg_lasso_gram(A.T @ A, A.T @ b, lam=0.0, tol=1e-10, max_iter=20000)
+    ref, _ = nnls(A, b)
+    assert info.converged
+    np.testing.assert_allclose(w, ref, atol=1e-5)
+
+
+def test_lasso_weight_sparsifies():
+    rng = np.random.default_rng(4)
+    A = rng.normal(size=(50, 20))
+    b = A @ rng.random(20)
+    w0, _ = nonneg_lasso_gram(A.T @ A, A.T @ b, lam=0.0, tol=1e-9, max_iter=20000)
+    w1, _ = nonneg_lasso_gram(A.T @ A, A.T @ b, lam=50.0, tol=1e-9, max_iter=20000)
+    assert w1.sum() < w0.sum() and (w1 > 1e-8).sum() <= (w0 > 1e-8).sum()
+
+
+def test_simplex_projection_and_constraint():
+    v = np.array([0.5, 2.0, -1.0, 0.1])
+    p = project_simplex(v)
+    assert p.sum() == pytest.approx(1) and np.all(p >= 0)
+    np.testing.assert_allclose(project_simplex(np.array([0.2, 0.3, 0.5])), [0.2, 0.3, 0.5])
+    C = np.eye(3)
+    w, _ = nonneg_lasso_gram(C, np.array([2.0, 2.0, 2.0]), simplex=True, tol=1e-10)
+    np.testing.assert_allclose(w, [1 / 3] * 3, atol=1e-6)
+
+
+def test_prior_weight_schedule():
+    assert prior_weight(5) == pytest.approx(25.0)
+    assert prior_weight(1) == pytest.approx(625.0)
+    with pytest.raises(ValueError, match=r"scale index counts from 1"):
+        prior_weight(0)
+
+
+def test_pixel_selection_covers_every_bin():
+    rng = np.random.default_rng(0)
+    g = image_gradients(rng.random((64, 96)).astype(np.float32))
+    idx = select_pixels(g, bins=(4, 4), fraction=0.1, border=2)
+    ys, xs = np.divmod(idx, 96)
+    hist, _, _ = np.histogram2d(ys, xs, bins=(4, 4), range=((2, 62), (2, 94)))
+    assert np.all(hist > 0)
+
+
+def test_errors(problem):
+    op, img, blurred, true, grid = problem
+    with pytest.raises(ValueError, match=r"prior has 3 weights but the grid has"):
+        estimate_mdf(op, img, blurred, prior=np.ones(3), alpha=1)
+    with pytest.raises(ValueError, match=r"alpha must be >= 0"):
+        estimate_mdf(op, img, blurred, alpha=-1)
+    with pytest.raises(ValueError, match=r"constraint must be 'simplex' or 'lasso'"):
+        estimate_mdf(op, img, blurred, constraint="l2")
+    with pytest.raises(ValueError, match=r"grey \(H, W\) images"):
+        image_gradients(np.zeros((4, 4, 3)))
+    with pytest.raises(ValueError, match=r"C must be \(2, 2\)"):
+        nonneg_lasso_gram(np.eye(3), np.ones(2))

@@ -1,0 +1,80 @@
+import numpy as np
+import pytest
+
+from dualdeblur.pipeline import Settings, deblur, exposure_overlap
+from dualdeblur.synth import simulate
+
+
+def _capture():
+    rng = np.random.default_rng(0)
+    import cv2
+
+    img = cv2.resize(
+        rng.random((24, 32, 3)).astype(np.float32), (128, 96), interpolation=cv2.INTER_CUBIC
+    ).clip(0, 1)
+    depth = np.full((96, 128), 2.0, np.float32)
+    depth[30:70, 40:80] = 0.6
+    return simulate(img, depth, blur_px=4, rng=1, baseline=(0.03, 0, 0))
+
+
+def test_pipeline_runs_and_returns_a_consistent_result():
+    cap = _capture()
+    messages = []
+    s = Settings(n_scales=2, iterations=2, max_blur_px=6)
+    res = deblur(cap.narrow, cap.wide, cap.rig, settings=s, progress=messages.append)
+    for k in ("narrow", "wide"):
+        out = getattr(res, k)
+        assert out.shape == getattr(cap, k).shape and out.dtype == np.float32
+        assert np.all(np.isfinite(out)) and out.min() >= 0 and out.max() <= 1
+        w = getattr(res, f"mdf_{k}")
+        assert w.shape == (len(res.poses),) and w.sum() == pytest.approx(1) and w.min() >= 0
+        z = getattr(res, f"depth_{k}")
+        assert z.shape == cap.rig.lens(k).shape and np.all(np.isfinite(z)) and z.min() > 0
+    assert len(res.history) == 4 and len(messages) == 4
+    assert "scale 2" in messages[0] and "mdf" in messages[0]
+    assert set(res.timings) >= {"depth", "cor", "mdf", "latent", "total"}
+    assert res.history[-1]["rgb"] and not res.history[0]["rgb"]
+
+
+def test_same_seed_same_result():
+    cap = _capture()
+    s = Settings(n_scales=1, iterations=1, max_blur_px=6)
+    a = deblur(cap.narrow, cap.wide, cap.rig, settings=s)
+    b = deblur(cap.narrow, cap.wide, cap.rig, settings=s)
+    np.testing.assert_array_equal(a.narrow, b.narrow)
+    np.testing.assert_array_equal(a.mdf_wide, b.mdf_wide)
+
+
+def test_exposure_overlap():
+    cap = _capture()
+    assert exposure_overlap(cap.rig) == pytest.approx(1.0)
+    from dataclasses import replace
+
+    rig = replace(cap.rig, wide=replace(cap.rig.wide, exposure=(0.025, 0.075)))
+    assert exposure_overlap(rig) == pytest.approx(0.025 / 0.075)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(prior="strong"), r"prior must be 'window', 'plain' or 'none'"),
+        (dict(model="pinhole"), r"model must be 'dual-lens' or 'homography'"),
+        (dict(scale_factor=1.5), r"scale_factor must be in \(0, 1\)"),
+        (dict(max_blur_px=0), r"max_blur_px must be > 0"),
+    ],
+)
+def test_bad_settings(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Settings(**kwargs)
+
+
+def test_bad_inputs():
+    cap = _capture()
+    with pytest.raises(ValueError, match=r"narrow image is 10x10 pixels but the rig's narrow"):
+        deblur(np.zeros((10, 10, 3)), cap.wide, cap.rig)
+    bad = cap.narrow.copy()
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match=r"narrow image has NaN"):
+        deblur(bad, cap.wide, cap.rig)
+    with pytest.raises(ValueError, match=r"must be in \[0, 1\]"):
+        deblur(cap.narrow * 255, cap.wide, cap.rig)
