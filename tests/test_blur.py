@@ -162,3 +162,24 @@ def test_errors(rng):
         op.forward(np.zeros((40, 60)))
     with pytest.raises(ValueError, match=r"PSF pixels must lie inside"):
         op.psf([[100, 0]], 3)
+
+
+def test_warp_adjoint_approximates_the_exact_adjoint(rng):
+    lens = Lens(96, 64, 100.0)
+    depth = np.full(lens.shape, 1.0)
+    depth[:, 48:] = 0.6
+    th = np.linspace(0, 1, 7)
+    poses = np.c_[0.03 * th, 0.04 * th, 0.005 * th]
+    op = LensBlur(lens, depth, poses, np.full(7, 1 / 7), np.array([0, 0.05, -0.1]))
+    import cv2 as _cv2
+
+    g = _cv2.GaussianBlur(rng.random((64, 96)).astype(np.float32), (0, 0), 2)
+    exact, fast = op.adjoint(g), op.adjoint_warp(g)
+    inner = (slice(8, -8), slice(8, -8))
+    rel = np.linalg.norm((exact - fast)[inner]) / np.linalg.norm(exact[inner])
+    assert rel < 0.03
+    from dualdeblur.blur import WarpAdjoint
+
+    w = WarpAdjoint(op)
+    np.testing.assert_array_equal(w.forward(g), op.forward(g))
+    assert w.shape == op.shape
