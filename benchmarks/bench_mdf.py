@@ -10,7 +10,6 @@ Usage::
     python benchmarks/bench_mdf.py
 """
 
-import numpy as np
 
 from dualdeblur.blur import LensBlur
 from dualdeblur.data import load_scene
