@@ -219,13 +219,11 @@ class LensBlur:
         return np.flatnonzero(self.mdf > 0)
 
     # ----------------------------------------------------------- warp maps
-    def sample_points(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        """Backward-warp maps ``s_i`` of pose ``i``: ``(map_x, map_y)``, (H, W) float32."""
-        key = ("map", int(i))
+    def _pose_maps(self, key, P) -> tuple[np.ndarray, np.ndarray]:
+        """Maps ``P (x, y, 1, 1/Z)`` over the image, cached under ``key``."""
         if key in self._cache:
             return self._cache[key]
         h, w = self.shape
-        P = pose_projections(self.lens.K, self.poses[i], self.cor, inverse=True)[0]
         P = P.astype(np.float32)
         xs = np.arange(w, dtype=np.float32)[None, :]
         ys = np.arange(h, dtype=np.float32)[:, None]
@@ -238,27 +236,19 @@ class LensBlur:
             self._cache[key] = maps
         return maps
 
+    def sample_points(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Backward-warp maps ``s_i`` of pose ``i``: ``(map_x, map_y)``, (H, W) float32."""
+        P = pose_projections(self.lens.K, self.poses[i], self.cor, inverse=True)[0]
+        return self._pose_maps(("map", int(i)), P)
+
     def forward_points(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Forward maps of pose ``i``: where each pixel lands (Eq. 4, its own depth).
 
         ``(map_x, map_y)``, (H, W) float32; the (approximate) inverse of
         :meth:`sample_points`, used by :meth:`adjoint_warp`.
         """
-        key = ("fmap", int(i))
-        if key in self._cache:
-            return self._cache[key]
-        h, w = self.shape
-        P = pose_projections(self.lens.K, self.poses[i], self.cor)[0].astype(np.float32)
-        xs = np.arange(w, dtype=np.float32)[None, :]
-        ys = np.arange(h, dtype=np.float32)[:, None]
-        q = self._cache["inv_depth"]
-        den = P[2, 0] * xs + P[2, 1] * ys + P[2, 2] + P[2, 3] * q
-        mx = (P[0, 0] * xs + P[0, 1] * ys + P[0, 2] + P[0, 3] * q) / den
-        my = (P[1, 0] * xs + P[1, 1] * ys + P[1, 2] + P[1, 3] * q) / den
-        maps = (np.ascontiguousarray(mx, np.float32), np.ascontiguousarray(my, np.float32))
-        if self.cache_maps:
-            self._cache[key] = maps
-        return maps
+        P = pose_projections(self.lens.K, self.poses[i], self.cor)[0]
+        return self._pose_maps(("fmap", int(i)), P)
 
     def _check_image(self, image, what="image") -> np.ndarray:
         img = np.asarray(image)

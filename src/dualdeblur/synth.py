@@ -617,4 +617,3 @@ def read_capture(path) -> Capture:
     if truth is not None:
         rig = rig.with_cor(truth.cor)  # the simulated rig, as it was
     return Capture(narrow, wide, rig, truth)
-

@@ -24,6 +24,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..blur import LensBlur
+from ._bins import iter_bins
 
 __all__ = ["COR_BOUND_M", "bin_mask", "estimate_cor", "gradient_features"]
 
@@ -60,18 +61,11 @@ def bin_mask(features, *, bins=(8, 8), fraction: float = 0.25, border: int = 0) 
     if not 0 < fraction <= 1:
         raise ValueError(f"fraction must be in (0, 1], got {fraction}")
     mag = np.sqrt(np.sum(np.asarray(features, np.float64) ** 2, axis=0))
-    h, w = mag.shape
-    b = border if 2 * border < min(h, w) else 0
-    mask = np.zeros((h, w), bool)
-    ys = np.linspace(b, h - b, bins[1] + 1).astype(int)
-    xs = np.linspace(b, w - b, bins[0] + 1).astype(int)
-    for y0, y1 in zip(ys[:-1], ys[1:], strict=True):
-        for x0, x1 in zip(xs[:-1], xs[1:], strict=True):
-            cell = mag[y0:y1, x0:x1]
-            if cell.size == 0:
-                continue
-            thr = np.quantile(cell, 1.0 - fraction)
-            mask[y0:y1, x0:x1] = (cell >= thr) & (cell > 0)
+    mask = np.zeros(mag.shape, bool)
+    for rows, cols in iter_bins(*mag.shape, bins=bins, border=border):
+        cell = mag[rows, cols]
+        thr = np.quantile(cell, 1.0 - fraction)
+        mask[rows, cols] = (cell >= thr) & (cell > 0)
     return mask
 
 

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._bins import iter_bins
+
 __all__ = [
     "LAMBDA3",
     "MdfInfo",
@@ -93,21 +95,12 @@ def select_pixels(
     if not 0 < fraction <= 1:
         raise ValueError(f"fraction must be in (0, 1], got {fraction}")
     mag = np.hypot(grad[..., 0], grad[..., 1])
-    h, w = mag.shape
-    b = int(max(0, border))
-    if 2 * b >= min(h, w):
-        b = 0
-    keep = np.zeros((h, w), bool)
-    ys = np.linspace(b, h - b, bins[1] + 1).astype(int)
-    xs = np.linspace(b, w - b, bins[0] + 1).astype(int)
-    for y0, y1 in zip(ys[:-1], ys[1:], strict=True):
-        for x0, x1 in zip(xs[:-1], xs[1:], strict=True):
-            cell = mag[y0:y1, x0:x1]
-            if cell.size == 0:
-                continue
-            k = max(1, int(round(fraction * cell.size)))
-            thr = np.partition(cell.ravel(), cell.size - k)[cell.size - k]
-            keep[y0:y1, x0:x1] |= (cell >= thr) & (cell > 0)
+    keep = np.zeros(mag.shape, bool)
+    for rows, cols in iter_bins(*mag.shape, bins=bins, border=border):
+        cell = mag[rows, cols]
+        k = max(1, int(round(fraction * cell.size)))
+        thr = np.partition(cell.ravel(), cell.size - k)[cell.size - k]
+        keep[rows, cols] |= (cell >= thr) & (cell > 0)
     idx = np.flatnonzero(keep)
     if idx.size > max_pixels:
         rng = np.random.default_rng(rng)
