@@ -130,7 +130,7 @@ class Settings:
     edge_prediction: bool = True
     shock_iterations: int = 5
     shock_sigma: float = 0.7
-    keep_gradients: float = 1.0
+    keep_gradients: float = 0.1
     cor_from_scale: int = 3
     seed: int = 0
 
