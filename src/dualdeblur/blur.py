@@ -265,6 +265,22 @@ class LensBlur:
         out = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return out.reshape(img.shape)
 
+    def _remap_sum(self, img, maps_of, border) -> np.ndarray:
+        """``sum_p w_p remap(img, maps_of(p))`` over the active poses."""
+        work = img
+        if img.ndim == 3 and img.shape[2] == 3:
+            # OpenCV's remap is markedly faster on 4 interleaved channels than on 3
+            work = np.concatenate([img, np.zeros(img.shape[:2] + (1,), np.float32)], axis=2)
+        acc = np.zeros(work.shape, np.float32)
+        tmp = np.empty(work.shape, np.float32)
+        for i in self.active:
+            mx, my = maps_of(i)
+            cv2.remap(work, mx, my, cv2.INTER_LINEAR, dst=tmp, borderMode=border, borderValue=0)
+            cv2.scaleAdd(tmp, float(self.mdf[i]), acc, dst=acc)
+        if work is not img:
+            acc = np.ascontiguousarray(acc[..., :3])
+        return acc.reshape(img.shape)
+
     def forward(self, image) -> np.ndarray:
         """Blur a sharp image: ``sum_p w_p W_p I``.
 
@@ -276,20 +292,7 @@ class LensBlur:
         -------
         float32 ndarray, same shape.
         """
-        img = self._check_image(image)
-        work = img
-        if img.ndim == 3 and img.shape[2] == 3:
-            # OpenCV's remap is markedly faster on 4 interleaved channels than on 3
-            work = np.concatenate([img, np.zeros(img.shape[:2] + (1,), np.float32)], axis=2)
-        acc = np.zeros(work.shape, np.float32)
-        tmp = np.empty(work.shape, np.float32)
-        for i in self.active:
-            mx, my = self.sample_points(i)
-            cv2.remap(work, mx, my, cv2.INTER_LINEAR, dst=tmp, borderMode=cv2.BORDER_REPLICATE)
-            cv2.scaleAdd(tmp, float(self.mdf[i]), acc, dst=acc)
-        if work is not img:
-            acc = np.ascontiguousarray(acc[..., :3])
-        return acc.reshape(img.shape)
+        return self._remap_sum(self._check_image(image), self.sample_points, cv2.BORDER_REPLICATE)
 
     __call__ = forward
 
@@ -331,27 +334,9 @@ class LensBlur:
         the latent-image solver uses it at large sizes (docs/model.md gives its
         measured error).
         """
-        g = self._check_image(image, "adjoint input")
-        work = g
-        if g.ndim == 3 and g.shape[2] == 3:
-            work = np.concatenate([g, np.zeros(g.shape[:2] + (1,), np.float32)], axis=2)
-        acc = np.zeros(work.shape, np.float32)
-        tmp = np.empty(work.shape, np.float32)
-        for i in self.active:
-            mx, my = self.forward_points(i)
-            cv2.remap(
-                work,
-                mx,
-                my,
-                cv2.INTER_LINEAR,
-                dst=tmp,
-                borderMode=cv2.BORDER_CONSTANT,
-                borderValue=0,
-            )
-            cv2.scaleAdd(tmp, float(self.mdf[i]), acc, dst=acc)
-        if work is not g:
-            acc = np.ascontiguousarray(acc[..., :3])
-        return acc.reshape(g.shape)
+        return self._remap_sum(
+            self._check_image(image, "adjoint input"), self.forward_points, cv2.BORDER_CONSTANT
+        )
 
     def normal(self, image) -> np.ndarray:
         """``A^T A x`` (for conjugate gradients)."""

@@ -435,7 +435,15 @@ def _add_deblur(sub):
         default="window",
         help="DL prior: window-aware, the paper's plain prior, or none",
     )
-    p.add_argument("--no-cor", action="store_true", help="keep the COR at the rig's value")
+    p.add_argument("--no-cor", action="store_true", help="keep the COR at its start")
+    p.add_argument(
+        "--cor",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="start (or, with --no-cor, fixed value) of the COR, metres, wide frame; "
+        "default the rig file's",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=cmd_deblur)
@@ -486,6 +494,8 @@ def cmd_deblur(args) -> int:
 
     prepare_output(args.output).rmdir()  # refuse an existing output before any work
     narrow, wide, rig, paths, bit_depth = _read_pair(args)
+    if args.cor is not None:
+        rig = rig.with_cor(args.cor)
     settings = Settings(
         n_scales=args.scales,
         iterations=args.iterations,

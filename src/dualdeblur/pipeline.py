@@ -266,7 +266,7 @@ def mdf_step(state, settings):
         bounds=state["bounds"],
     )
     for k in LENSES:
-        state["mdf"][k] = _resplat(grid, state["mdf"][k], new_grid, settings)
+        state["mdf"][k] = _resplat(grid, state["mdf"][k], new_grid)
     state["grid"] = new_grid
 
 
@@ -316,7 +316,7 @@ def _rgb_start(grey_latent, blurred_rgb):
     return np.clip(blurred_rgb - _grey(blurred_rgb)[..., None] + grey_latent[..., None], 0, 1)
 
 
-def _resplat(grid: PoseGrid, w, new_grid: PoseGrid, settings) -> np.ndarray:
+def _resplat(grid: PoseGrid, w, new_grid: PoseGrid) -> np.ndarray:
     w = np.asarray(w, np.float64)
     act = w > 0
     out = splat_to_grid(grid.poses[act], w[act], new_grid)
@@ -425,7 +425,7 @@ def deblur(
                 dilation=settings.support_dilation,
                 bounds=bounds,
             )
-            state["mdf"] = {k: _resplat(grid, state["mdf"][k], new_grid, settings) for k in LENSES}
+            state["mdf"] = {k: _resplat(grid, state["mdf"][k], new_grid) for k in LENSES}
             state["grid"] = new_grid
             state["latent"] = {k: _resize(state["latent"][k], rig_s.lens(k)) for k in LENSES}
             state["depth"] = {
