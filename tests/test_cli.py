@@ -296,8 +296,25 @@ def test_deblur_with_a_fixed_cor(tmp_path, capsys):
     cap = tmp_path / "cap"
     assert main(["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(cap)]) == 0
     out = tmp_path / "res"
-    rc, _, err = run(["deblur", str(cap), "-o", str(out), "--scales", "1", "--iterations", "1",
-                      "--max-blur-px", "6", "--no-cor", "--cor", "0.01", "0.1", "-0.2", "-q"],
-                     capsys)
+    rc, _, err = run(
+        [
+            "deblur",
+            str(cap),
+            "-o",
+            str(out),
+            "--scales",
+            "1",
+            "--iterations",
+            "1",
+            "--max-blur-px",
+            "6",
+            "--cor",
+            "0.01",
+            "0.1",
+            "-0.2",
+            "-q",
+        ],
+        capsys,
+    )
     assert rc == 0, err
     assert json.loads((out / "result.json").read_text())["cor"] == [0.01, 0.1, -0.2]

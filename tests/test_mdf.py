@@ -9,10 +9,12 @@ from dualdeblur.camera import Lens, Rig
 from dualdeblur.poses import pose_grid
 from dualdeblur.solve.mdf import (
     estimate_mdf,
+    estimate_mdf_pair,
     image_gradients,
     nonneg_lasso_gram,
     prior_weight,
     project_simplex,
+    sample_pixels,
     select_pixels,
 )
 
@@ -106,6 +108,40 @@ def test_pixel_selection_covers_every_bin():
     assert np.all(hist > 0)
 
 
+def test_uniform_sampling_is_unbiased_and_seeded():
+    idx = sample_pixels((64, 96), max_pixels=500, border=3, rng=1)
+    assert len(idx) == 500 and np.all(np.diff(idx) > 0)
+    ys, xs = np.divmod(idx, 96)
+    assert ys.min() >= 3 and ys.max() < 61 and xs.min() >= 3 and xs.max() < 93
+    np.testing.assert_array_equal(idx, sample_pixels((64, 96), max_pixels=500, border=3, rng=1))
+    # few pixels: all of them
+    assert len(sample_pixels((10, 10), max_pixels=500, border=2)) == 36
+
+
+def test_uniform_and_gradient_sampling_recover_the_mdf(problem):
+    op, img, blurred, true, grid = problem
+    for sampling in ("uniform", "gradient"):
+        w, _ = estimate_mdf(op, img, blurred, border=6, sampling=sampling, max_pixels=4000)
+        assert np.abs(w - true).sum() < 0.15, sampling
+
+
+def test_pair_recovers_both_mdfs_and_couples_them(problem):
+    op, img, blurred, true, grid = problem
+    ops = {"narrow": op, "wide": op}
+    imgs = {"narrow": img, "wide": img}
+    # the wide lens sees no blur: alpha = 0 gives two independent answers
+    blurs = {"narrow": blurred, "wide": img}
+    w, info = estimate_mdf_pair(ops, imgs, blurs, alpha=0.0, border=6)
+    assert info["solver"].converged
+    assert np.abs(w["narrow"] - true).sum() < 0.1
+    assert w["wide"][grid.identity_index()] > 0.9
+    for k in w:
+        assert w[k].sum() == pytest.approx(1.0) and w[k].min() >= 0
+    # a strong prior pulls the two together
+    w2, _ = estimate_mdf_pair(ops, imgs, blurs, alpha=1e5, border=6)
+    assert np.abs(w2["narrow"] - w2["wide"]).sum() < 0.2 * np.abs(w["narrow"] - w["wide"]).sum()
+
+
 def test_errors(problem):
     op, img, blurred, true, grid = problem
     with pytest.raises(ValueError, match=r"prior has 3 weights but the grid has"):
@@ -118,3 +154,13 @@ def test_errors(problem):
         image_gradients(np.zeros((4, 4, 3)))
     with pytest.raises(ValueError, match=r"C must be \(2, 2\)"):
         nonneg_lasso_gram(np.eye(3), np.ones(2))
+    with pytest.raises(ValueError, match=r"3 weights do not split into 2 equal blocks"):
+        nonneg_lasso_gram(np.eye(3), np.ones(3), simplex=True, blocks=2)
+    with pytest.raises(ValueError, match=r"sampling must be 'uniform' or 'gradient'"):
+        estimate_mdf(op, img, blurred, sampling="edges")
+    with pytest.raises(ValueError, match=r"border 6 leaves no pixel"):
+        sample_pixels((10, 12), border=6)
+    ops = {"narrow": op, "wide": op}
+    imgs = {"narrow": img, "wide": img}
+    with pytest.raises(ValueError, match=r"alpha must be >= 0"):
+        estimate_mdf_pair(ops, imgs, imgs, alpha=-1)

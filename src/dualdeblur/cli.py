@@ -435,13 +435,18 @@ def _add_deblur(sub):
         default="window",
         help="DL prior: window-aware, the paper's plain prior, or none",
     )
-    p.add_argument("--no-cor", action="store_true", help="keep the COR at its start")
+    p.add_argument(
+        "--estimate-cor",
+        action="store_true",
+        help="run the paper's COR step (thesis Eq. 5.17); off by default: on the bundled "
+        "captures it drifts and makes the images worse (docs/benchmarks.md)",
+    )
     p.add_argument(
         "--cor",
         type=float,
         nargs=3,
         metavar=("X", "Y", "Z"),
-        help="start (or, with --no-cor, fixed value) of the COR, metres, wide frame; "
+        help="the COR (fixed, or the start with --estimate-cor), metres, wide frame; "
         "default the rig file's",
     )
     p.add_argument("--seed", type=int, default=0)
@@ -501,7 +506,7 @@ def cmd_deblur(args) -> int:
         iterations=args.iterations,
         max_blur_px=args.max_blur_px,
         prior=args.prior,
-        estimate_cor=not args.no_cor,
+        estimate_cor=args.estimate_cor,
         seed=args.seed,
     )
     _log(

@@ -38,7 +38,7 @@ from .poses import PoseGrid, carry_support, pose_grid, splat_to_grid
 from .solve.cor import estimate_cor
 from .solve.depth import DEFAULT_DEPTH_BOUNDS, estimate_depth
 from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
-from .solve.mdf import ALPHA_BASE, LAMBDA3, estimate_mdf
+from .solve.mdf import ALPHA_BASE, LAMBDA3, estimate_mdf, estimate_mdf_pair
 
 __all__ = ["LENSES", "Result", "Settings", "Steps", "deblur", "exposure_overlap"]
 
@@ -74,7 +74,10 @@ class Settings:
     tv_weight : float
         TV weight of the latent step for images in [0, 1] (S2f: 0.005).
     estimate_cor : bool
-        Run the COR step (else the COR stays at its start).
+        Run the COR step (else the COR stays at its start). The paper runs
+        it; off by default because, measured on the motorcycle capture, it
+        drifts (to z = +0.27 m from the start 0 against the truth -0.20 m)
+        and costs 1-2 dB on both views (docs/benchmarks.md).
     model : {"dual-lens", "homography"}
         ``"homography"`` is a normal camera (``l_b = l_c = 0``, no depth:
         Remarks 1-3); it skips the depth and COR steps.
@@ -98,6 +101,15 @@ class Settings:
         ADMM and CG iterations of each latent step.
     mdf_max_pixels, mdf_fraction, cor_max_pixels
         Pixel budgets of the MDF and COR steps (speed).
+    mdf_sampling : {"uniform", "gradient"}
+        Which pixels the MDF step fits (:func:`dualdeblur.solve.mdf.mdf_system`):
+        a uniform random subset (default; unbiased) or the strongest latent
+        gradients per bin (``mdf_fraction`` of each; biased towards compact MDFs).
+    mdf_joint : bool
+        Solve the MDF step for both lenses at once
+        (:func:`dualdeblur.solve.mdf.estimate_mdf_pair`) instead of the paper's
+        one lens at a time with the other's MDF as prior (default, measured
+        better on the motorcycle demo: docs/mdf.md).
     support_threshold, support_dilation
         MDF weights below ``support_threshold * max`` are dropped; the support
         kept for the next estimate is dilated by ``support_dilation`` steps.
@@ -115,10 +127,12 @@ class Settings:
     prior: str = "window"
     tv_weight: float = TV_WEIGHT
     tv_weight_intermediate: float = 0.02
-    estimate_cor: bool = True
+    estimate_cor: bool = False
     model: str = "dual-lens"
     rgb_iterations: int = 2
     mdf_max_pixels: int = 20000
+    mdf_sampling: str = "uniform"
+    mdf_joint: bool = False
     mdf_fraction: float = 0.3
     cor_max_pixels: int = 60000
     support_threshold: float = 0.02
@@ -231,31 +245,52 @@ def mdf_step(state, settings):
         alpha = settings.alpha_base ** ((9 - state["scale_index"]) / 2.0)
         if settings.prior == "window":
             alpha *= exposure_overlap(state["rig"])
-    for k, other in (("narrow", "wide"), ("wide", "narrow")):
-        op = _operator(state, k, grid.poses, state["mdf"][k], cache=False)
-        sharp = _grey(state["latent"][k])
+    select = dict(
+        max_pixels=settings.mdf_max_pixels,
+        fraction=settings.mdf_fraction,
+        sampling=settings.mdf_sampling,
+        border=4,
+        rng=settings.seed,
+    )
+    ops, sharp = {}, {}
+    for k in LENSES:
+        ops[k] = _operator(state, k, grid.poses, state["mdf"][k], cache=False)
+        sharp[k] = _grey(state["latent"][k])
         if settings.edge_prediction:
-            sharp = shock_filter(
-                sharp, iterations=settings.shock_iterations, sigma=settings.shock_sigma
+            sharp[k] = shock_filter(
+                sharp[k], iterations=settings.shock_iterations, sigma=settings.shock_sigma
             )
-        w, info = estimate_mdf(
-            op,
+    if settings.mdf_joint:
+        mdfs, info = estimate_mdf_pair(
+            ops,
             sharp,
-            state["blurred_grey"][k],
-            keep_gradients=settings.keep_gradients,
-            prior=state["mdf"][other],
+            state["blurred_grey"],
             alpha=alpha,
-            lam=settings.lambda3,
-            x0=state["mdf"][k],
-            max_pixels=settings.mdf_max_pixels,
-            fraction=settings.mdf_fraction,
-            border=4,
-            rng=settings.seed,
+            x0=state["mdf"],
+            keep_gradients=settings.keep_gradients,
+            **select,
         )
+        state["last"]["mdf_info"] = info
+    else:
+        mdfs = {}
+        for k, other in (("narrow", "wide"), ("wide", "narrow")):
+            mdfs[k], info = estimate_mdf(
+                ops[k],
+                sharp[k],
+                state["blurred_grey"][k],
+                keep_gradients=settings.keep_gradients,
+                prior=mdfs.get(other, state["mdf"][other]),
+                alpha=alpha,
+                lam=settings.lambda3,
+                x0=state["mdf"][k],
+                **select,
+            )
+            state["last"][f"mdf_info_{k}"] = info
+    for k in LENSES:
         # drop the long tail of tiny weights (as kernel estimators do), keep the mass 1
+        w = mdfs[k]
         w = np.where(w >= settings.support_threshold * w.max(), w, 0.0)
         state["mdf"][k] = w / w.sum()
-        state["last"][f"mdf_info_{k}"] = info
     # keep only the (dilated) support of both MDFs
     new_grid, _ = carry_support(
         grid,

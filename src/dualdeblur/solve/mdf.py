@@ -33,11 +33,13 @@ __all__ = [
     "LAMBDA3",
     "MdfInfo",
     "estimate_mdf",
+    "estimate_mdf_pair",
     "image_gradients",
     "mdf_system",
     "nonneg_lasso_gram",
     "project_simplex",
     "prior_weight",
+    "sample_pixels",
     "select_pixels",
 ]
 
@@ -108,7 +110,50 @@ def select_pixels(
     return idx
 
 
-def mdf_system(op, latent, blurred, pixels=None, *, keep_gradients: float = 1.0, **select_kw):
+def sample_pixels(shape, *, max_pixels: int = 20000, border: int = 0, rng=None) -> np.ndarray:
+    """A uniform random subset of the pixels inside ``border`` (all if they are few).
+
+    The MDF step's default: rows chosen without looking at either image give
+    an unbiased subsample of the full data term. Choosing rows where the
+    latent image has strong gradients (:func:`select_pixels`) looks only at
+    the centres of the blurred edges, not their tails, and biases a blind
+    estimate towards compact MDFs: at the coarsest scale of the motorcycle
+    capture the estimate then drifts away from the truth over the
+    alternations instead of towards it (docs/mdf.md).
+
+    Parameters
+    ----------
+    shape : (H, W)
+    max_pixels : int, the most pixels returned
+    border : int, pixels to ignore at each image border
+    rng : seed or Generator
+
+    Returns
+    -------
+    (M,) int64 flat pixel indices, sorted.
+    """
+    h, w = int(shape[0]), int(shape[1])
+    b = int(border)
+    if h - 2 * b < 1 or w - 2 * b < 1:
+        raise ValueError(f"border {b} leaves no pixel of a {w}x{h} image")
+    yy, xx = np.mgrid[b : h - b, b : w - b]
+    idx = (yy * w + xx).ravel()
+    if idx.size > max_pixels:
+        rng = np.random.default_rng(rng)
+        idx = np.sort(rng.choice(idx, size=max_pixels, replace=False))
+    return idx.astype(np.int64)
+
+
+def mdf_system(
+    op,
+    latent,
+    blurred,
+    pixels=None,
+    *,
+    keep_gradients: float = 1.0,
+    sampling: str = "uniform",
+    **select_kw,
+):
     """Gram system of the MDF step on gradients.
 
     Parameters
@@ -116,8 +161,11 @@ def mdf_system(op, latent, blurred, pixels=None, *, keep_gradients: float = 1.0,
     op : LensBlur
         Operator whose ``poses`` are the pose grid (its MDF is ignored).
     latent, blurred : (H, W) float grey images
-    pixels : (M,) flat indices, optional; default :func:`select_pixels` on the
-        latent's gradients.
+    pixels : (M,) flat indices, optional; default chosen by `sampling`.
+    sampling : {"uniform", "gradient"}
+        Without `pixels`: ``"uniform"`` (default) a uniform random subset
+        (:func:`sample_pixels`), ``"gradient"`` the strongest latent
+        gradients per spatial bin (:func:`select_pixels`).
     keep_gradients : float in (0, 1]
         Keep only this share of the latent's gradients (the strongest), zeroing
         the rest: the edge prediction of Cho & Lee (2009), which keeps the
@@ -138,7 +186,13 @@ def mdf_system(op, latent, blurred, pixels=None, *, keep_gradients: float = 1.0,
         thr = np.quantile(mag, 1.0 - keep_gradients)
         gl = np.where((mag >= thr)[..., None], gl, 0.0).astype(np.float32)
     if pixels is None:
-        pixels = select_pixels(gl, **select_kw)
+        if sampling == "uniform":
+            kw = {k: v for k, v in select_kw.items() if k in ("max_pixels", "border", "rng")}
+            pixels = sample_pixels(gl.shape[:2], **kw)
+        elif sampling == "gradient":
+            pixels = select_pixels(gl, **select_kw)
+        else:
+            raise ValueError(f"sampling must be 'uniform' or 'gradient', got {sampling!r}")
     if len(pixels) == 0:
         raise ValueError("no pixel with a gradient: the latent image is flat")
     A = op.warp_stack(gl, pixels)  # (M, 2, N)
@@ -199,6 +253,7 @@ def nonneg_lasso_gram(
     max_iter: int = 3000,
     tol: float = 1e-6,
     simplex: bool = False,
+    blocks: int = 1,
 ) -> tuple[np.ndarray, MdfInfo]:
     """Solve ``min_w w^T C w - 2 d^T w + lam * sum(w)`` over ``w >= 0`` by FISTA.
 
@@ -217,6 +272,9 @@ def nonneg_lasso_gram(
         Constrain ``w`` to the probability simplex (``w >= 0, sum w = 1``):
         an MDF is a distribution of the exposure over poses. ``lam`` then adds
         a constant and has no effect.
+    blocks : int
+        With ``simplex``: ``w`` is ``blocks`` MDFs of equal length stacked,
+        each constrained to its own simplex (:func:`estimate_mdf_pair`).
 
     Returns
     -------
@@ -235,7 +293,20 @@ def nonneg_lasso_gram(
         raise ValueError(f"C must be ({n}, {n}) for d of length {n}, got {C.shape}")
     if lam < 0:
         raise ValueError(f"lam must be >= 0, got {lam}")
-    proj = project_simplex if simplex else (lambda v: np.maximum(v, 0.0))
+    if blocks < 1 or n % blocks:
+        raise ValueError(f"{n} weights do not split into {blocks} equal blocks")
+    if simplex and blocks > 1:
+
+        def proj(v):
+            return np.concatenate([project_simplex(b) for b in np.split(v, blocks)])
+
+    elif simplex:
+        proj = project_simplex
+    else:
+
+        def proj(v):
+            return np.maximum(v, 0.0)
+
     L = _lipschitz(C)
     step = 1.0 / L
     if x0 is None:
@@ -331,4 +402,70 @@ def estimate_mdf(
         "n_pixels": int(len(sysinfo["pixels"])),
         "gram_scale": sysinfo["scale"],
         "mass": float(total),
+    }
+
+
+def estimate_mdf_pair(
+    ops: dict,
+    latents: dict,
+    blurred: dict,
+    *,
+    alpha: float,
+    x0: dict | None = None,
+    keep_gradients: float = 1.0,
+    **select_kw,
+) -> tuple[dict, dict]:
+    """Both MDFs at once: the DL-prior objective minimised jointly.
+
+    ::
+
+        min  sum_k ||A_k w_k - b_k||^2 + alpha ||w_n - w_w||^2,   w_k in the simplex
+
+    is the sum over both lenses of Eq. S11 (thesis 5.18), the objective the
+    paper minimises one lens at a time with the other's MDF as the prior. One
+    lens at a time is block-coordinate descent on it, and both MDFs start as
+    the same delta: with a strong ``alpha`` each step keeps each MDF at the
+    other's, and the alternation never leaves the delta (measured: with
+    ``alpha_base = 40`` the motorcycle estimate stays at one pose). Solving
+    for both at once (a ``2N`` Gram system with the coupling blocks
+    ``-alpha I``) has the same minimiser and no such trap; as ``alpha`` grows
+    it becomes one MDF fitted to both lenses' data.
+
+    Parameters
+    ----------
+    ops, latents, blurred : {"narrow", "wide": ...}
+        Per lens as in :func:`estimate_mdf` (the operators share one pose grid).
+    alpha : float >= 0, DL-prior weight (0: two independent estimates)
+    x0 : {"narrow", "wide": (N,)} optional warm starts
+    keep_gradients, **select_kw : as :func:`mdf_system`
+
+    Returns
+    -------
+    mdfs : {"narrow", "wide": (N,) float64}, each on the simplex
+    info : dict (solver record, pixel counts)
+    """
+    if alpha < 0:
+        raise ValueError(f"alpha must be >= 0, got {alpha}")
+    keys = ("narrow", "wide")
+    n = len(ops["narrow"].poses)
+    if len(ops["wide"].poses) != n:
+        raise ValueError("the two operators must share one pose grid")
+    systems = {
+        k: mdf_system(ops[k], latents[k], blurred[k], keep_gradients=keep_gradients, **select_kw)
+        for k in keys
+    }
+    eye = alpha * np.eye(n)
+    C = np.block(
+        [
+            [systems["narrow"][0] + eye, -eye],
+            [-eye, systems["wide"][0] + eye],
+        ]
+    )
+    d = np.concatenate([systems["narrow"][1], systems["wide"][1]])
+    start = None if x0 is None else np.concatenate([np.asarray(x0[k], np.float64) for k in keys])
+    w, info = nonneg_lasso_gram(C, d, lam=0.0, x0=start, simplex=True, blocks=2)
+    wn, ww = np.split(w, 2)
+    return {"narrow": wn, "wide": ww}, {
+        "solver": info,
+        "n_pixels": {k: int(len(systems[k][2]["pixels"])) for k in keys},
     }
