@@ -31,8 +31,10 @@ def main():
     m[10:-10, 10:-10] = True
     for name, x in (("image", blurred), ("residual", blurred - op.forward(sharp))):
         a, b = op.adjoint(x), op.adjoint_warp(x)
-        print(f"adjoint_warp vs adjoint, {name}: relative error "
-              f"{np.linalg.norm((a - b)[m]) / np.linalg.norm(a[m]):.4f}")
+        print(
+            f"adjoint_warp vs adjoint, {name}: relative error "
+            f"{np.linalg.norm((a - b)[m]) / np.linalg.norm(a[m]):.4f}"
+        )
     for f in (op.forward, op.adjoint, op.adjoint_warp):
         f(blurred)
         ts = []
@@ -47,8 +49,10 @@ def main():
             t0 = time.perf_counter()
             lat = tv_deblur(o, blurred, max_iter=it, cg_iter=2)
             dt = time.perf_counter() - t0
-            print(f"oracle TV deblur, {name} adjoint, {it} ADMM: "
-                  f"{psnr(np.clip(lat, 0, 1), sharp, border=8):.2f} dB, {dt:.2f} s")
+            print(
+                f"oracle TV deblur, {name} adjoint, {it} ADMM: "
+                f"{psnr(np.clip(lat, 0, 1), sharp, border=8):.2f} dB, {dt:.2f} s"
+            )
 
 
 if __name__ == "__main__":

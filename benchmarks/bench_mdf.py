@@ -10,7 +10,6 @@ Usage::
     python benchmarks/bench_mdf.py
 """
 
-
 from dualdeblur.blur import LensBlur
 from dualdeblur.data import load_scene
 from dualdeblur.metrics import psnr
@@ -27,12 +26,16 @@ def main():
     wt = splat_to_grid(t.poses, t.mdf_narrow, grid)
     op = LensBlur.from_rig(cap.rig, "narrow", t.depth_narrow, grid.poses, wt)
     sharp, blurred = t.narrow.mean(2), cap.narrow.mean(2)
-    print(f"{len(grid)} poses; truth MDF reblur PSNR "
-          f"{psnr(op.forward(sharp), blurred, border=6):.2f} dB")
+    print(
+        f"{len(grid)} poses; truth MDF reblur PSNR "
+        f"{psnr(op.forward(sharp), blurred, border=6):.2f} dB"
+    )
     for cons in ("simplex", "lasso"):
         w, info = estimate_mdf(op, sharp, blurred, constraint=cons, border=4)
-        print(f"{cons:8s}: mass before normalising {info['mass']:.3f}, reblur PSNR "
-              f"{psnr(op.with_mdf(w).forward(sharp), blurred, border=6):.2f} dB")
+        print(
+            f"{cons:8s}: mass before normalising {info['mass']:.3f}, reblur PSNR "
+            f"{psnr(op.with_mdf(w).forward(sharp), blurred, border=6):.2f} dB"
+        )
 
 
 if __name__ == "__main__":

@@ -673,10 +673,12 @@ def cmd_demo(args) -> int:
 
 # ----------------------------------------------------------------------- main
 def build_parser() -> argparse.ArgumentParser:
+    from .bench.cli import add_bench_parser
+
     parser = argparse.ArgumentParser(
         prog="dualdeblur",
         description="Blind motion deblurring for dual-lens (tele + wide) cameras: simulate "
-        "captures, draw their PSFs.",
+        "captures, draw their PSFs, deblur, evaluate, and run the paper's experiments.",
     )
     parser.add_argument("--version", action="version", version=f"dualdeblur {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -686,6 +688,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_deblur(sub)
     _add_evaluate(sub)
     _add_demo(sub)
+    add_bench_parser(sub)
     return parser
 
 

@@ -1,0 +1,626 @@
+"""Table S1 (generalisability to DL set-ups) and the thesis' Table 5.2 (ablation).
+
+Both run :func:`dualdeblur.bench.harness.run_methods` on simulated captures of
+the bundled scenes and write, into a new output folder:
+
+* a long-format CSV (``method, config, scene, seed, lens, metric, value``),
+  one row per capture, method, lens and metric: the raw numbers;
+* a markdown file with the table laid out as in the paper (means over scenes
+  and seeds), the settings, the mean run time per method and the paper's own
+  numbers for reference;
+* ``run.json``: the parameters, run times and wall time.
+
+The CSV holds no timings, so the same parameters give an identical CSV.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from ..data import SCENES, load_scene
+from ..metrics import psnr
+from ..synth import CONFIGS
+from ._output import (
+    fmt_cell,
+    markdown_table,
+    nanmean,
+    output_folder,
+    pyplot,
+    save_png,
+    write_csv,
+    write_json,
+)
+from .harness import (
+    BORDER,
+    DEFAULT_SIZE,
+    LENSES,
+    METHODS,
+    QUICK_SIZE,
+    bench_settings,
+    blur_for_size,
+    check_size,
+    make_capture,
+    pipeline_method,
+    run_methods,
+    score,
+)
+
+__all__ = [
+    "ABLATION_VARIANTS",
+    "CSV_COLUMNS",
+    "PAPER_TABLE_5_2",
+    "PAPER_TABLE_S1",
+    "UNCONSTRAINED",
+    "ablation",
+    "check_scenes",
+    "check_seeds",
+    "table_s1",
+]
+
+#: Columns of the long-format CSV files.
+CSV_COLUMNS = ("method", "config", "scene", "seed", "lens", "metric", "value")
+#: Name of the unconstrained-protocol block (narrow-wide, exposure overlap
+#: 10-100 %, COR in a +-30 cm cube: :func:`dualdeblur.synth.unconstrained_setup`).
+UNCONSTRAINED = "unconstrained"
+#: Short names of the configurations in the tables (the thesis' N-N, N-W, W-W).
+SHORT = {"narrow-narrow": "N-N", "narrow-wide": "N-W", "wide-wide": "W-W", UNCONSTRAINED: "Unc."}
+
+#: Table S1 of the supplement: (image PSNR, IFC, VIF, depth PSNR) per method and
+#: configuration ("Xu" = Xu & Jia 2012 [17], "Mohan" = Mohan & Rajagopalan 2018 [9]).
+PAPER_TABLE_S1 = {
+    "narrow-narrow": {
+        "Blurred": (27.27, 1.75, 0.23, 29.22),
+        "Xu et al. [17]": (19.90, 1.08, 0.22, 15.83),
+        "Mohan et al. [9]": (29.21, 2.30, 0.36, 29.50),
+        "Ours": (31.03, 3.04, 0.43, 30.35),
+    },
+    "narrow-wide": {
+        "Blurred": (27.33, 1.78, 0.23, 28.51),
+        "Xu et al. [17]": (19.86, 1.13, 0.22, 15.29),
+        "Mohan et al. [9]": (26.50, 1.95, 0.31, 28.56),
+        "Ours": (30.50, 3.10, 0.42, 31.11),
+    },
+    "wide-wide": {
+        "Blurred": (27.87, 1.97, 0.27, 30.15),
+        "Xu et al. [17]": (14.56, 0.94, 0.17, 13.88),
+        "Mohan et al. [9]": (25.90, 2.04, 0.32, 28.56),
+        "Ours": (30.64, 4.40, 0.56, 30.62),
+    },
+}
+
+#: The ablation's variants: DL prior (default ``"window"``) on/off x COR step on/off.
+ABLATION_VARIANTS = {
+    "blurred": None,
+    "no-prior-no-cor": {"prior": "none", "estimate_cor": False},
+    "no-prior-cor": {"prior": "none", "estimate_cor": True},
+    "prior-no-cor": {"estimate_cor": False},
+    "prior-cor": {"estimate_cor": True},
+    "oracle": None,
+}
+_ABLATION_TITLES = {
+    "blurred": "Blur",
+    "no-prior-no-cor": "W/o prior, W/o COR",
+    "no-prior-cor": "W/o prior, W/ COR",
+    "prior-no-cor": "W/ prior, W/o COR",
+    "prior-cor": "W/ prior, W/ COR",
+    "oracle": "Oracle (non-blind)",
+}
+#: Thesis Table 5.2: PSNR (dB) of image and depth per variant.
+PAPER_TABLE_5_2 = {
+    "image": (22.39, 25.69, 26.59, 27.28, 28.88),
+    "depth": (28.33, 23.35, 23.59, 29.12, 30.52),
+}
+
+
+# ----------------------------------------------------------------------- checks
+def check_scenes(scenes) -> tuple[str, ...]:
+    """Scene names as a tuple, refusing unknown or no scenes."""
+    if isinstance(scenes, str):
+        scenes = [scenes]
+    out = tuple(scenes)
+    if not out:
+        raise ValueError(f"no scene given; choose from {', '.join(SCENES)}")
+    for s in out:
+        if s not in SCENES:
+            raise ValueError(f"unknown scene {s!r}; expected one of {', '.join(SCENES)}")
+    return out
+
+
+def check_seeds(seeds) -> tuple[int, ...]:
+    """Seeds as a tuple of non-negative ints."""
+    if isinstance(seeds, (int, np.integer)):
+        seeds = [seeds]
+    out = []
+    for s in seeds:
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+            raise ValueError(f"seeds must be non-negative integers, got {s!r}")
+        out.append(int(s))
+    if not out:
+        raise ValueError("no seed given; give at least one seed, e.g. 0")
+    return tuple(out)
+
+
+def _check_configs(configs) -> tuple[str, ...]:
+    if isinstance(configs, str):
+        configs = [configs]
+    out = tuple(configs)
+    for c in out:
+        if c not in CONFIGS:
+            raise ValueError(f"unknown configuration {c!r}; expected one of {', '.join(CONFIGS)}")
+    return out
+
+
+def _defaults(scenes, seeds, size, quick):
+    scenes = check_scenes((SCENES[:1] if quick else SCENES) if scenes is None else scenes)
+    seeds = check_seeds((0,) if seeds is None else seeds)
+    size = check_size((QUICK_SIZE if quick else DEFAULT_SIZE) if size is None else size)
+    return scenes, seeds, size
+
+
+def _rows(method, config, scene, seed, scores):
+    return [(method, config, scene, seed, lens, m, v) for (lens, m), v in scores.items()]
+
+
+def _means(rows) -> dict:
+    """(method, config, lens, metric) -> mean over scenes and seeds."""
+    acc = defaultdict(list)
+    for method, config, _scene, _seed, lens, metric, value in rows:
+        acc[(method, config, lens, metric)].append(value)
+    return {k: nanmean(v) for k, v in acc.items()}
+
+
+def _run_grid(captures, methods, settings_of, progress, keep):
+    """Run ``methods`` on every capture; rows, per-method times, kept estimates."""
+    say = progress or (lambda msg: None)
+    rows, times, kept = [], defaultdict(list), {}
+    t_start = time.perf_counter()
+    for key, make in captures:
+        scene, config, seed = key
+        cap = make()
+        settings = settings_of(cap, seed)
+        for name, fn in methods.items():
+            est = run_methods(cap, {name: fn}, settings=settings)[name]
+            times[name].append(est.seconds)
+            rows += _rows(name, config, scene, seed, score(cap, est))
+            say(
+                f"{scene} {config} seed {seed} {name}: {est.seconds:.1f} s "
+                f"(elapsed {time.perf_counter() - t_start:.0f} s)"
+            )
+            if key == keep:
+                kept[name] = est
+        if key == keep:
+            kept["_capture"] = cap
+    return rows, dict(times), kept, time.perf_counter() - t_start
+
+
+# ----------------------------------------------------------------------- Table S1
+def table_s1(
+    out_dir,
+    *,
+    scenes: Sequence[str] | None = None,
+    configs: Sequence[str] = ("narrow-narrow", "narrow-wide", "wide-wide"),
+    seeds: Sequence[int] | None = None,
+    size: tuple[int, int] | None = None,
+    quick: bool = False,
+    methods: Sequence[str] = tuple(METHODS),
+    unconstrained: bool = True,
+    blur_px: float | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Table S1: every method on every configuration, plus the unconstrained protocol.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Folder to create (must not exist, or be empty); written whole or not at all.
+    scenes : sequence of str, optional
+        Bundled scenes (:data:`dualdeblur.data.SCENES`); default all three
+        (the first only with ``quick``).
+    configs : sequence of str
+        Configurations of :data:`dualdeblur.synth.CONFIGS`, equal exposure
+        windows (S2d: "the same exposure time for both cameras").
+    seeds : sequence of int, optional
+        Capture seeds (trajectory, noise, protocol draws); default ``(0,)``.
+        The same seed is used for every scene and configuration.
+    size : (width, height), optional
+        Image size of both views; default :data:`DEFAULT_SIZE`
+        (:data:`QUICK_SIZE` with ``quick``).
+    quick : bool
+        Tiny images and :func:`bench_settings` ``(quick=True)``: a smoke test,
+        not a measurement.
+    methods : sequence of str
+        Names of :data:`dualdeblur.bench.harness.METHODS`, in table order.
+    unconstrained : bool
+        Add the unconstrained-protocol block (narrow-wide, unequal exposure
+        windows, random COR; thesis §5.5.2).
+    blur_px : float, optional
+        Largest blur on the narrow lens (pixels); default
+        :func:`dualdeblur.bench.harness.blur_for_size`.
+    progress : callable(str), optional
+        One line per (scene, configuration, seed, method) with its time.
+
+    Returns
+    -------
+    dict
+        ``csv``, ``markdown``, ``figure`` (paths), ``means``
+        ``{(method, config, lens, metric): mean}``, ``seconds`` (per method,
+        mean per capture) and ``wall_s``.
+
+    Notes
+    -----
+    Image metrics are per lens (:data:`IMAGE_METRICS`), depth metrics on the
+    narrow view over pixels the source saw (:data:`DEPTH_METRICS`); a
+    :data:`BORDER`-pixel border is cropped first. Methods without a depth of
+    their own get the depth of their output pair (DL-BMD's depth step, once).
+    """
+    scenes, seeds, size = _defaults(scenes, seeds, size, quick)
+    configs = _check_configs(configs)
+    if not configs and not unconstrained:
+        raise ValueError("nothing to run: give a configuration or unconstrained=True")
+    fns = {m: METHODS[m] for m in _check_methods(methods)}
+    blur = blur_for_size(size) if blur_px is None else float(blur_px)
+    blocks = list(configs) + ([UNCONSTRAINED] if unconstrained else [])
+    keep_config = "narrow-wide" if "narrow-wide" in blocks else blocks[0]
+    keep = (scenes[0], keep_config, seeds[0])
+    loaded = {}
+
+    def scene_of(name):
+        if name not in loaded:
+            loaded[name] = load_scene(name)
+        return loaded[name]
+
+    def maker(scene, block, seed):
+        def make():
+            if block == UNCONSTRAINED:
+                return make_capture(
+                    scene_of(scene),
+                    config="narrow-wide",
+                    protocol="unconstrained",
+                    seed=seed,
+                    size=size,
+                    blur_px=blur,
+                )
+            return make_capture(scene_of(scene), config=block, seed=seed, size=size, blur_px=blur)
+
+        return make
+
+    captures = [
+        ((sc, block, seed), maker(sc, block, seed))
+        for sc in scenes
+        for block in blocks
+        for seed in seeds
+    ]
+    with output_folder(out_dir) as tmp:
+        rows, times, kept, wall = _run_grid(
+            captures,
+            fns,
+            lambda cap, seed: bench_settings(blur, quick=quick, seed=seed),
+            progress,
+            keep,
+        )
+        write_csv(tmp / "table_s1.csv", CSV_COLUMNS, rows)
+        means = _means(rows)
+        seconds = {m: nanmean(t) for m, t in times.items()}
+        md = _table_s1_markdown(
+            means, fns, blocks, scenes, seeds, size, blur, quick, seconds, wall
+        )
+        (tmp / "table_s1.md").write_text(md)
+        _crops_figure(
+            kept, tmp / "table_s1_crops.png", title=f"{keep[0]}, {keep[1]}, seed {keep[2]}"
+        )
+        write_json(
+            tmp / "run.json",
+            {
+                "command": "table-s1",
+                "scenes": scenes,
+                "configs": blocks,
+                "seeds": seeds,
+                "size": size,
+                "blur_px": blur,
+                "quick": quick,
+                "methods": list(fns),
+                "border_px": BORDER,
+                "mean_seconds_per_capture": seconds,
+                "wall_s": wall,
+            },
+        )
+    out = Path(out_dir)
+    return {
+        "csv": out / "table_s1.csv",
+        "markdown": out / "table_s1.md",
+        "figure": out / "table_s1_crops.png",
+        "means": means,
+        "seconds": seconds,
+        "wall_s": wall,
+    }
+
+
+def _check_methods(methods) -> tuple[str, ...]:
+    if isinstance(methods, str):
+        methods = [methods]
+    out = tuple(methods)
+    if not out:
+        raise ValueError(f"no method given; choose from {', '.join(METHODS)}")
+    for m in out:
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}; expected one of {', '.join(METHODS)}")
+    return out
+
+
+def _table_s1_markdown(means, fns, blocks, scenes, seeds, size, blur, quick, seconds, wall):
+    def triple(m, block, lens):
+        return " / ".join(
+            fmt_cell(means.get((m, block, lens, k), float("nan")), d)
+            for k, d in (("psnr", 2), ("ifc", 2), ("vif", 2))
+        )
+
+    header = ["Method"]
+    for b in blocks:
+        s = SHORT[b]
+        header += [f"{s} narrow PSNR/IFC/VIF", f"{s} wide PSNR/IFC/VIF", f"{s} depth PSNR"]
+    rows = []
+    for m in fns:
+        r = [m]
+        for b in blocks:
+            r += [
+                triple(m, b, "narrow"),
+                triple(m, b, "wide"),
+                fmt_cell(means.get((m, b, "narrow", "depth_psnr"), float("nan"))),
+            ]
+        rows.append(r)
+    header2 = ["Method"]
+    for b in blocks:
+        s = SHORT[b]
+        header2 += [f"{s} SSIM n/w", f"{s} depth RMSE (m)", f"{s} bad pixels"]
+    rows2 = []
+    for m in fns:
+        r = [m]
+        for b in blocks:
+            r += [
+                fmt_cell(means.get((m, b, "narrow", "ssim"), float("nan")), 3)
+                + " / "
+                + fmt_cell(means.get((m, b, "wide", "ssim"), float("nan")), 3),
+                fmt_cell(means.get((m, b, "narrow", "depth_rmse"), float("nan")), 3),
+                fmt_cell(means.get((m, b, "narrow", "bad_pixel_ratio"), float("nan")), 3),
+            ]
+        rows2.append(r)
+    paper_rows = []
+    for c, tab in PAPER_TABLE_S1.items():
+        for who, (p, i, v, d) in tab.items():
+            paper_rows.append([SHORT[c], who, f"{p:.2f} / {i:.2f} / {v:.2f}", f"{d:.2f}"])
+    n = len(scenes) * len(seeds)
+    lines = [
+        "# Table S1: generalisability to dual-lens set-ups (simulated captures)",
+        "",
+        f"Means over {n} capture(s) per block: scenes {', '.join(scenes)}; seeds "
+        f"{', '.join(map(str, seeds))}. Views {size[0]}x{size[1]} px, largest blur "
+        f"{blur:.1f} px on the narrow lens, equal exposure windows except the "
+        f"unconstrained block (narrow-wide, exposure overlap 10-100 %, COR in a +-30 cm "
+        f"cube). Metrics after cropping {BORDER} px from every side; depth on the narrow "
+        "view over pixels the source saw. Methods without depth of their own (blurred, "
+        "oracle, homography, l0-uniform) get the depth of their output pair."
+        + (" **Quick mode: a smoke test, not a measurement.**" if quick else ""),
+        "",
+        markdown_table(header, rows),
+        "More metrics (SSIM narrow / wide; depth RMSE in metres and share of pixels off "
+        "by more than 5 %, narrow view):",
+        "",
+        markdown_table(header2, rows2),
+        "Mean run time per capture (s): "
+        + ", ".join(f"{m} {fmt_cell(t, 1)}" for m, t in seconds.items())
+        + f"; wall time {wall:.0f} s.",
+        "",
+        "The paper's Table S1 (its own captures, 52/26 mm lenses, three examples; one image "
+        "PSNR/IFC/VIF per configuration), for reference:",
+        "",
+        markdown_table(["Set-up", "Method", "Image PSNR/IFC/VIF", "Depth PSNR"], paper_rows),
+    ]
+    return "\n".join(lines)
+
+
+def _crops_figure(kept, path, *, title):
+    """Blurred / each method / truth: a centre crop of the narrow view."""
+    plt = pyplot()
+    cap = kept.pop("_capture")
+    truth = cap.truth.narrow
+    h, w = truth.shape[:2]
+    ch, cw = max(16, h // 2), max(16, w // 2)
+    ys, xs = slice((h - ch) // 2, (h - ch) // 2 + ch), slice((w - cw) // 2, (w - cw) // 2 + cw)
+    panels = []
+    if "blurred" not in kept:
+        panels.append(("blurred input", cap.narrow))
+    panels += [(name, est.narrow) for name, est in kept.items()]
+    panels.append(("truth", truth))
+    fig, axes = plt.subplots(1, len(panels), figsize=(2.6 * len(panels), 2.9), squeeze=False)
+    for ax, (name, img) in zip(axes[0], panels, strict=True):
+        ax.imshow(np.clip(img[ys, xs], 0, 1), interpolation="nearest")
+        label = name
+        if name != "truth":
+            label += f"\n{psnr(img, truth, border=BORDER):.2f} dB"
+        ax.set_title(label, fontsize=9)
+        ax.axis("off")
+    fig.suptitle(f"narrow view, centre crop: {title}", fontsize=10)
+    fig.tight_layout()
+    save_png(fig, path)
+
+
+# ----------------------------------------------------------------------- ablation
+def ablation(
+    out_dir,
+    *,
+    scenes: Sequence[str] | None = None,
+    seeds: Sequence[int] | None = None,
+    size: tuple[int, int] | None = None,
+    quick: bool = False,
+    prior: str = "window",
+    blur_px: float | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Thesis Table 5.2: DL-BMD with and without the DL prior and the COR step.
+
+    On the unconstrained protocol (narrow-wide, exposure overlap 10-100 %, COR
+    in a +-30 cm cube, drawn from each seed), every capture is deblurred by
+    four variants of DL-BMD (``Settings(prior=..., estimate_cor=...)``), next
+    to the blurred input and the non-blind oracle. Without the COR step the
+    COR stays at its start, the optical centre.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Folder to create (must not exist, or be empty).
+    scenes, seeds, size, quick, blur_px, progress
+        As in :func:`table_s1`.
+    prior : {"window", "plain"}
+        The prior of the "with prior" variants (``"window"``: the default,
+        weighted by the windows' overlap; ``"plain"``: the paper's).
+
+    Returns
+    -------
+    dict
+        ``csv`` (``ablation.csv``), ``markdown`` (``ablation.md``), ``means``,
+        ``seconds``, ``wall_s``.
+    """
+    if prior not in ("window", "plain"):
+        raise ValueError(f"prior must be 'window' or 'plain' for the ablation, got {prior!r}")
+    scenes, seeds, size = _defaults(scenes, seeds, size, quick)
+    blur = blur_for_size(size) if blur_px is None else float(blur_px)
+    fns = {}
+    for name, over in ABLATION_VARIANTS.items():
+        if over is None:
+            fns[name] = METHODS[name]
+        else:
+            over = dict(over)
+            if over.get("prior") != "none":
+                over["prior"] = prior
+            fns[name] = pipeline_method(name, **over)
+    loaded = {}
+
+    def maker(scene, seed):
+        def make():
+            if scene not in loaded:
+                loaded[scene] = load_scene(scene)
+            return make_capture(
+                loaded[scene],
+                config="narrow-wide",
+                protocol="unconstrained",
+                seed=seed,
+                size=size,
+                blur_px=blur,
+            )
+
+        return make
+
+    captures = [((sc, UNCONSTRAINED, seed), maker(sc, seed)) for sc in scenes for seed in seeds]
+    with output_folder(out_dir) as tmp:
+        rows, times, _, wall = _run_grid(
+            captures,
+            fns,
+            lambda cap, seed: bench_settings(blur, quick=quick, seed=seed),
+            progress,
+            None,
+        )
+        write_csv(tmp / "ablation.csv", CSV_COLUMNS, rows)
+        means = _means(rows)
+        seconds = {m: nanmean(t) for m, t in times.items()}
+        (tmp / "ablation.md").write_text(
+            _ablation_markdown(
+                means, rows, fns, scenes, seeds, size, blur, quick, prior, seconds, wall
+            )
+        )
+        write_json(
+            tmp / "run.json",
+            {
+                "command": "ablation",
+                "scenes": scenes,
+                "seeds": seeds,
+                "size": size,
+                "blur_px": blur,
+                "quick": quick,
+                "prior": prior,
+                "variants": {k: v for k, v in ABLATION_VARIANTS.items()},
+                "border_px": BORDER,
+                "mean_seconds_per_capture": seconds,
+                "wall_s": wall,
+            },
+        )
+    out = Path(out_dir)
+    return {
+        "csv": out / "ablation.csv",
+        "markdown": out / "ablation.md",
+        "means": means,
+        "seconds": seconds,
+        "wall_s": wall,
+    }
+
+
+def _ablation_markdown(means, rows, fns, scenes, seeds, size, blur, quick, prior, seconds, wall):
+    # image PSNR of a capture = mean of its narrow and wide PSNRs, then the mean over captures
+    per_capture = defaultdict(dict)
+    for method, _c, scene, seed, lens, metric, value in rows:
+        if metric == "psnr":
+            per_capture[(method, scene, seed)][lens] = value
+    image = defaultdict(list)
+    for (method, _s, _d), v in per_capture.items():
+        image[method].append(np.mean([v[k] for k in LENSES]))
+    names = list(fns)
+    header = ["PSNR (dB)"] + [_ABLATION_TITLES[n] for n in names]
+
+    def row(label, fn, digits=2):
+        return [label] + [fmt_cell(fn(n), digits) for n in names]
+
+    c = UNCONSTRAINED
+    table = [
+        row("Image (mean of both lenses)", lambda n: nanmean(image[n])),
+        row("Image, narrow", lambda n: means.get((n, c, "narrow", "psnr"), float("nan"))),
+        row("Image, wide", lambda n: means.get((n, c, "wide", "psnr"), float("nan"))),
+        row(
+            "Depth (narrow view)",
+            lambda n: means.get((n, c, "narrow", "depth_psnr"), float("nan")),
+        ),
+    ]
+    extra = [
+        row("SSIM narrow", lambda n: means.get((n, c, "narrow", "ssim"), float("nan")), 3),
+        row("SSIM wide", lambda n: means.get((n, c, "wide", "ssim"), float("nan")), 3),
+        row(
+            "Depth RMSE (m)", lambda n: means.get((n, c, "narrow", "depth_rmse"), float("nan")), 3
+        ),
+        row(
+            "Bad-pixel ratio",
+            lambda n: means.get((n, c, "narrow", "bad_pixel_ratio"), float("nan")),
+            3,
+        ),
+    ]
+    paper = [
+        ["Image"] + [f"{v:.2f}" for v in PAPER_TABLE_5_2["image"]],
+        ["Depth"] + [f"{v:.2f}" for v in PAPER_TABLE_5_2["depth"]],
+    ]
+    n = len(scenes) * len(seeds)
+    lines = [
+        "# Ablation: the DL prior and the COR step (thesis Table 5.2)",
+        "",
+        f"Means over {n} capture(s): scenes {', '.join(scenes)}; seeds "
+        f"{', '.join(map(str, seeds))}. Unconstrained protocol: narrow-wide, views "
+        f"{size[0]}x{size[1]} px, largest blur {blur:.1f} px on the narrow lens, exposure "
+        "overlap 10-100 % and COR in a +-30 cm cube drawn per seed. 'W/ prior' is "
+        f"`Settings(prior={prior!r})`; 'W/o COR' keeps the COR at the optical centre. "
+        f"Metrics after cropping {BORDER} px from every side."
+        + (" **Quick mode: a smoke test, not a measurement.**" if quick else ""),
+        "",
+        markdown_table(header, table),
+        markdown_table(["More"] + header[1:], extra),
+        "Mean run time per capture (s): "
+        + ", ".join(f"{m} {fmt_cell(t, 1)}" for m, t in seconds.items())
+        + f"; wall time {wall:.0f} s.",
+        "",
+        "The thesis' Table 5.2 (five Middlebury examples, Köhler trajectories), for reference:",
+        "",
+        markdown_table(
+            ["PSNR (dB)"] + [_ABLATION_TITLES[n] for n in list(ABLATION_VARIANTS)[:5]], paper
+        ),
+    ]
+    return "\n".join(lines)
