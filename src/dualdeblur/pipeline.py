@@ -75,9 +75,10 @@ class Settings:
         TV weight of the latent step for images in [0, 1] (S2f: 0.005).
     estimate_cor : bool
         Run the COR step (else the COR stays at its start). The paper runs
-        it; off by default because, measured on the motorcycle capture, it
-        drifts (to z = +0.27 m from the start 0 against the truth -0.20 m)
-        and costs 1-2 dB on both views (docs/benchmarks.md).
+        it; off by default because, with today's blind MDFs, it drifts
+        (motorcycle capture: to z = +0.32 m at its first call, truth -0.20 m)
+        and the MDFs degrade after it (docs/mdf.md). A right COR is worth
+        3.7 dB on the narrow view even non-blind (``dualdeblur bench cor``).
     model : {"dual-lens", "homography"}
         ``"homography"`` is a normal camera (``l_b = l_c = 0``, no depth:
         Remarks 1-3); it skips the depth and COR steps.
@@ -108,8 +109,8 @@ class Settings:
     mdf_joint : bool
         Solve the MDF step for both lenses at once
         (:func:`dualdeblur.solve.mdf.estimate_mdf_pair`) instead of the paper's
-        one lens at a time with the other's MDF as prior (default, measured
-        better on the motorcycle demo: docs/mdf.md).
+        one lens at a time with the other's MDF as prior (the default: it
+        measured better on the motorcycle capture, docs/mdf.md).
     support_threshold, support_dilation
         MDF weights below ``support_threshold * max`` are dropped; the support
         kept for the next estimate is dilated by ``support_dilation`` steps.
