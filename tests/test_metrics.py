@@ -381,3 +381,30 @@ def test_bad_pixel_ratio_errors(depth):
         bad_pixel_ratio(depth, ref)
     mask = ref > 0
     assert bad_pixel_ratio(depth, ref, mask=mask) == 0.0
+
+
+def test_alignment_undoes_a_subpixel_translation():
+    from scipy.ndimage import gaussian_filter
+    from scipy.ndimage import shift as nd_shift
+
+    from dualdeblur.metrics import align_translation, psnr_aligned
+
+    rng = np.random.default_rng(3)
+    ref = gaussian_filter(rng.random((96, 128)), 2.0)
+    moved = nd_shift(ref, (1.5, -2.0), order=1, mode="nearest")
+    aligned, shift = align_translation(moved, ref)
+    np.testing.assert_allclose(shift, (-1.5, 2.0), atol=0.15)
+    assert psnr_aligned(moved, ref, border=6) > psnr(moved, ref, border=6) + 10
+    assert psnr(aligned, ref, border=6) == pytest.approx(psnr_aligned(moved, ref, border=6))
+    # colour images are aligned on their grey level, all channels alike
+    rgb = np.stack([moved, moved, moved], axis=2)
+    a3, s3 = align_translation(rgb, np.stack([ref] * 3, axis=2))
+    np.testing.assert_allclose(s3, shift)
+    np.testing.assert_allclose(a3[..., 1], aligned)
+    # a peak beyond max_shift is not trusted: the image comes back as is
+    far = nd_shift(ref, (0.0, 9.0), order=1, mode="nearest")
+    same, s = align_translation(far, ref, max_shift=5)
+    np.testing.assert_array_equal(s, 0)
+    np.testing.assert_array_equal(same, far)
+    with pytest.raises(ValueError, match=r"alignment needs equal shapes"):
+        align_translation(ref, ref[:10])

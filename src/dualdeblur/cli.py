@@ -545,8 +545,10 @@ def _add_evaluate(sub):
         help="compare a deblurring result with the truth of a simulated capture",
         description=(
             "Print PSNR and SSIM of each deblurred view against its sharp truth view (and of "
-            "the blurred view, for reference, when the capture folder is next to truth/), and "
-            "the depth RMSE (metres) over pixels the source saw (not disoccluded)."
+            "the blurred view, for reference, when the capture folder is next to truth/), the "
+            "PSNR after the best sub-pixel translation (<= 5 px; blind estimates are defined "
+            "up to a global pose), and the depth RMSE (metres) over pixels the source saw "
+            "(not disoccluded)."
         ),
     )
     p.add_argument("result", type=Path, metavar="OUT")
@@ -564,7 +566,7 @@ def _add_evaluate(sub):
 def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
     """Figures of a result folder against a truth folder (see ``dualdeblur evaluate``)."""
     from .data import read_image
-    from .metrics import depth_rmse, psnr, ssim
+    from .metrics import depth_rmse, psnr, psnr_aligned, ssim
     from .results import read_result
 
     truth_dir = Path(truth_dir)
@@ -583,12 +585,14 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
         row = {
             "psnr": psnr(res[k], sharp, border=border),
             "ssim": ssim(res[k], sharp, border=border),
+            "psnr_aligned": psnr_aligned(res[k], sharp, border=border),
         }
         blurred = truth_dir.parent / f"{k}.png"
         if blurred.is_file():
             b = read_image(blurred)
             row["psnr_blurred"] = psnr(b, sharp, border=border)
             row["ssim_blurred"] = ssim(b, sharp, border=border)
+            row["psnr_aligned_blurred"] = psnr_aligned(b, sharp, border=border)
         z = np.load(truth_dir / f"depth_{k}.npy")
         seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
         row["depth_rmse_m"] = depth_rmse(res[f"depth_{k}"], z, mask=seen, border=border)
@@ -606,14 +610,19 @@ def cmd_evaluate(args) -> int:
     fig = evaluate(args.result, args.truth, border=args.border)
     print(
         f"{'view':7s} {'PSNR dB':>8s} {'SSIM':>6s} {'blurred PSNR':>13s} {'blurred SSIM':>13s} "
-        f"{'depth RMSE m':>13s}"
+        f"{'depth RMSE m':>13s} {'aligned PSNR':>13s} {'blurred aligned':>16s}"
     )
     for k in ("narrow", "wide"):
         r = fig[k]
         print(
             f"{k:7s} {r['psnr']:8.2f} {r['ssim']:6.3f} {r.get('psnr_blurred', np.nan):13.2f} "
-            f"{r.get('ssim_blurred', np.nan):13.3f} {r['depth_rmse_m']:13.3f}"
+            f"{r.get('ssim_blurred', np.nan):13.3f} {r['depth_rmse_m']:13.3f} "
+            f"{r['psnr_aligned']:13.2f} {r.get('psnr_aligned_blurred', np.nan):16.2f}"
         )
+    print(
+        "aligned PSNR: after the best sub-pixel translation (a blind estimate is defined "
+        "up to a global pose)"
+    )
     print(f"COR error: {fig['cor_error_m']:.3f} m")
     if args.json is not None:
         args.json.write_text(json.dumps(fig, indent=2) + "\n")

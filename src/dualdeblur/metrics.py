@@ -31,7 +31,10 @@ __all__ = [
     "depth_psnr",
     "depth_rmse",
     "ifc",
+    "MAX_ALIGN_SHIFT_PX",
+    "align_translation",
     "psnr",
+    "psnr_aligned",
     "ssim",
     "vif",
     "vif_pixel",
@@ -574,3 +577,58 @@ def bad_pixel_ratio(
             "pixels are <= 0 (mask them out)"
         )
     return float(np.mean(np.abs(e - r) > t * r))
+
+
+# --- Alignment ---------------------------------------------------------------------------------
+#: Largest translation (pixels) :func:`align_translation` accepts; a blind
+#: method's latent image is defined up to a global pose, and benchmarks of
+#: blind deblurring score after the best translation (Köhler et al., ECCV 2012).
+MAX_ALIGN_SHIFT_PX = 5.0
+
+
+def align_translation(estimate, reference, *, max_shift: float = MAX_ALIGN_SHIFT_PX):
+    """Shift ``estimate`` onto ``reference`` by the best sub-pixel translation.
+
+    The translation is the peak of the phase correlation of the grey images
+    (scikit-image ``phase_cross_correlation``, 1/10 px), applied with bilinear
+    interpolation (scipy ``ndimage.shift``, edges replicated); a peak beyond
+    ``max_shift`` is not trusted and the image is returned as is.
+
+    Parameters
+    ----------
+    estimate, reference : (H, W) or (H, W, 3) float arrays of equal shape
+    max_shift : float, pixels
+
+    Returns
+    -------
+    aligned : ndarray, the shape of ``estimate``
+    shift : (2,) float, the (row, column) shift applied, pixels
+    """
+    from scipy.ndimage import shift as nd_shift
+    from skimage.registration import phase_cross_correlation
+
+    e = np.asarray(estimate, np.float64)
+    r = np.asarray(reference, np.float64)
+    if e.shape != r.shape:
+        raise ValueError(f"alignment needs equal shapes, got {e.shape} and {r.shape}")
+    ge = e.mean(axis=2) if e.ndim == 3 else e
+    gr = r.mean(axis=2) if r.ndim == 3 else r
+    shift, _, _ = phase_cross_correlation(gr, ge, upsample_factor=10, normalization=None)
+    shift = np.asarray(shift, np.float64)
+    if not np.all(np.abs(shift) <= max_shift):
+        return e, np.zeros(2)
+    full = tuple(shift) + (0.0,) * (e.ndim - 2)
+    return nd_shift(e, full, order=1, mode="nearest"), shift
+
+
+def psnr_aligned(
+    estimate,
+    reference,
+    *,
+    data_range: float = 1.0,
+    border: int = 0,
+    max_shift: float = MAX_ALIGN_SHIFT_PX,
+) -> float:
+    """PSNR (dB) after :func:`align_translation` (``border`` should exceed the shift)."""
+    aligned, _ = align_translation(estimate, reference, max_shift=max_shift)
+    return psnr(aligned, reference, data_range=data_range, border=border)
