@@ -589,8 +589,8 @@ MAX_ALIGN_SHIFT_PX = 5.0
 def align_translation(estimate, reference, *, max_shift: float = MAX_ALIGN_SHIFT_PX):
     """Shift ``estimate`` onto ``reference`` by the best sub-pixel translation.
 
-    The translation is the peak of the phase correlation of the grey images
-    (scikit-image ``phase_cross_correlation``, 1/10 px), applied with bilinear
+    The translation is the peak of the phase correlation of the grey (BT.601
+    luma) images (scikit-image ``phase_cross_correlation``, 1/10 px), applied with bilinear
     interpolation (scipy ``ndimage.shift``, edges replicated); a peak beyond
     ``max_shift`` is not trusted and the image is returned as is.
 
@@ -611,8 +611,9 @@ def align_translation(estimate, reference, *, max_shift: float = MAX_ALIGN_SHIFT
     r = np.asarray(reference, np.float64)
     if e.shape != r.shape:
         raise ValueError(f"alignment needs equal shapes, got {e.shape} and {r.shape}")
-    ge = e.mean(axis=2) if e.ndim == 3 else e
-    gr = r.mean(axis=2) if r.ndim == 3 else r
+    luma = np.asarray(LUMA_BT601)
+    ge = e @ luma if e.ndim == 3 else e
+    gr = r @ luma if r.ndim == 3 else r
     shift, _, _ = phase_cross_correlation(gr, ge, upsample_factor=10, normalization=None)
     shift = np.asarray(shift, np.float64)
     if not np.all(np.abs(shift) <= max_shift):
