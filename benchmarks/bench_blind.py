@@ -3,12 +3,13 @@
     python benchmarks/bench_blind.py CAPTURE_DIR [--settings JSON] [--true-cor] [--trace]
 
 Prints one JSON line: PSNR of the blurred and the deblurred views against the
-sharp truth (8 px border), the *MDF quality* of each final MDF (the true sharp
-image reblurred with the estimated MDF on the true depth and COR, PSNR against
-the blurred input: the truth MDF scores about 41 dB on the motorcycle capture,
-a delta at the identity scores the blurred PSNR), the final COR and the wall
-time. ``--trace`` also prints, after every MDF step, that MDF quality at the
-current scale and the PSNR of the grey latent images (both against the truth
+sharp truth (8 px border), also after the best translation (``aligned_*``),
+the *MDF quality* of each final MDF (the true sharp image reblurred with the
+estimated MDF on the true depth and COR, PSNR against the blurred input: the
+truth MDF scores about 41 dB on the motorcycle capture, a delta at the
+identity scores the blurred PSNR), the final COR and the wall time.
+``--trace`` also prints, after every MDF step, that MDF quality at the current
+scale and the PSNR of the grey latent images (both against the truth
 downscaled to that scale). ``--true-cor`` starts (and, without the COR step,
 keeps) the COR at the truth; by default it starts at the rig file's.
 
@@ -29,7 +30,7 @@ import numpy as np
 from dualdeblur import pipeline as P
 from dualdeblur.blur import LensBlur
 from dualdeblur.camera import read_rig
-from dualdeblur.metrics import psnr
+from dualdeblur.metrics import psnr, psnr_aligned
 from dualdeblur.synth import read_capture
 
 BORDER = 8
@@ -103,6 +104,10 @@ def main(argv=None):
         out[f"psnr_deblurred_{k}"] = round(
             psnr(getattr(res, k), getattr(truth, k), border=BORDER), 2
         )
+        for name, img in (("blurred", getattr(cap, k)), ("deblurred", getattr(res, k))):
+            out[f"aligned_{name}_{k}"] = round(
+                psnr_aligned(img, getattr(truth, k), border=BORDER), 2
+            )
         out[f"mdf_quality_{k}"] = round(
             mdf_quality(
                 cap.rig,

@@ -76,7 +76,9 @@ def test_oracle_beats_the_blurred_input(capture):
         assert s["oracle"][(lens, "psnr")] > s["blurred"][(lens, "psnr")] + 3.0
         assert s["oracle"][(lens, "vif")] > s["blurred"][(lens, "vif")]
     assert set(s["blurred"]) == {
-        (lens, m) for lens in ("narrow", "wide") for m in ("psnr", "ssim", "ifc", "vif")
+        (lens, m)
+        for lens in ("narrow", "wide")
+        for m in ("psnr", "psnr_aligned", "ssim", "ifc", "vif")
     } | {("narrow", m) for m in ("depth_psnr", "depth_rmse", "bad_pixel_ratio")}
     e = est["blurred"]
     assert isinstance(e, Estimate) and e.depth_source == "pair"
@@ -179,8 +181,8 @@ def test_table_s1_quick_writes_its_files(tmp_path):
     assert {r["method"] for r in rows} == set(methods)
     assert {r["config"] for r in rows} == {"narrow-wide", "unconstrained"}
     assert {r["metric"] for r in rows} >= {"psnr", "ifc", "vif", "ssim", "depth_psnr"}
-    # 2 captures x 2 methods x (2 lenses x 4 image metrics + 3 depth metrics)
-    assert len(rows) == 2 * 2 * 11
+    # 2 captures x 2 methods x (2 lenses x 5 image metrics + 3 depth metrics)
+    assert len(rows) == 2 * 2 * 13
     md = (out / "table_s1.md").read_text()
     assert "| l0-uniform |" in md and "N-W narrow PSNR/IFC/VIF" in md and "Unc. depth PSNR" in md
     assert "Quick mode" in md

@@ -583,7 +583,9 @@ def bad_pixel_ratio(
 #: Largest translation (pixels) :func:`align_translation` accepts; a blind
 #: method's latent image is defined up to a global pose, and benchmarks of
 #: blind deblurring score after the best translation (Köhler et al., ECCV 2012).
-MAX_ALIGN_SHIFT_PX = 5.0
+#: The simulator's sharp views are at the trajectory's start, which lies up to
+#: about 7 px from the blur's mean pose on the bundled captures (15 px blur).
+MAX_ALIGN_SHIFT_PX = 10.0
 
 
 def align_translation(estimate, reference, *, max_shift: float = MAX_ALIGN_SHIFT_PX):

@@ -34,11 +34,13 @@ import numpy as np
 
 from .blur import LensBlur, WarpAdjoint
 from .camera import Rig, check_image_matches
+from .geometry import lens_cor
 from .poses import PoseGrid, carry_support, pose_grid, splat_to_grid
 from .solve.cor import estimate_cor
 from .solve.depth import DEFAULT_DEPTH_BOUNDS, estimate_depth
 from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
 from .solve.mdf import ALPHA_BASE, LAMBDA3, estimate_mdf, estimate_mdf_pair
+from .solve.start import kernel_to_mdf, uniform_start
 
 __all__ = ["LENSES", "Result", "Settings", "Steps", "deblur", "exposure_overlap"]
 
@@ -114,7 +116,19 @@ class Settings:
     support_threshold, support_dilation
         MDF weights below ``support_threshold * max`` are dropped; the support
         kept for the next estimate is dilated by ``support_dilation`` steps.
+    max_poses : int or None
+        Cap on the pose grid carried between steps and scales (ours: 600); over
+        it the support threshold rises until the grid fits. Without it the COR
+        step on an unconstrained capture grew the support to 2400 poses at
+        136x91 px and the MDF step took 28 s an iteration.
+    cor_max_nfev : int
+        Residual evaluations per COR step (``least_squares``' ``max_nfev``,
+        the Jacobian's finite differences not counted).
     depth_bounds : (near, far) metres
+    start : {"shock", "uniform"}
+        ``"shock"``: the paper's start (shock-filtered blurred images, delta
+        MDFs). ``"uniform"``: each lens's latent image and MDF start from the
+        uniform L0 blind estimate (:mod:`dualdeblur.solve.start`; ours).
     seed : int, for the pixel subsampling of the MDF step
     """
 
@@ -138,6 +152,8 @@ class Settings:
     cor_max_pixels: int = 60000
     support_threshold: float = 0.02
     support_dilation: int = 1
+    max_poses: int | None = 600
+    cor_max_nfev: int = 10
     depth_bounds: tuple[float, float] = DEFAULT_DEPTH_BOUNDS
     latent_max_iter: int | None = 10
     latent_cg_iter: int | None = 2
@@ -147,6 +163,7 @@ class Settings:
     shock_sigma: float = 0.7
     keep_gradients: float = 0.1
     cor_from_scale: int = 3
+    start: str = "shock"
     seed: int = 0
 
     def __post_init__(self):
@@ -158,6 +175,10 @@ class Settings:
             raise ValueError(f"prior must be 'window', 'plain' or 'none', got {self.prior!r}")
         if self.model not in ("dual-lens", "homography"):
             raise ValueError(f"model must be 'dual-lens' or 'homography', got {self.model!r}")
+        if self.start not in ("shock", "uniform"):
+            raise ValueError(f"start must be 'shock' or 'uniform', got {self.start!r}")
+        if self.max_poses is not None and self.max_poses < 1:
+            raise ValueError(f"max_poses must be >= 1 or None, got {self.max_poses}")
         if not (np.isfinite(self.max_blur_px) and self.max_blur_px > 0):
             raise ValueError(f"max_blur_px must be > 0, got {self.max_blur_px}")
 
@@ -234,6 +255,7 @@ def cor_step(state, settings):
         state["mdf"],
         state["rig"].cor,
         max_pixels=settings.cor_max_pixels,
+        max_nfev=settings.cor_max_nfev,
     )
     state["rig"] = state["rig"].with_cor(cor)
     state["last"]["cor_info"] = info
@@ -293,14 +315,7 @@ def mdf_step(state, settings):
         w = np.where(w >= settings.support_threshold * w.max(), w, 0.0)
         state["mdf"][k] = w / w.sum()
     # keep only the (dilated) support of both MDFs
-    new_grid, _ = carry_support(
-        grid,
-        state["mdf"]["narrow"] + state["mdf"]["wide"],
-        grid.step,
-        threshold=settings.support_threshold,
-        dilation=settings.support_dilation,
-        bounds=state["bounds"],
-    )
+    new_grid = _carry(grid, state["mdf"], grid.step, state["bounds"], settings)
     for k in LENSES:
         state["mdf"][k] = _resplat(grid, state["mdf"][k], new_grid)
     state["grid"] = new_grid
@@ -345,6 +360,44 @@ class Steps:
             ("mdf", self.mdf),
             ("latent", self.latent),
         )
+
+
+def _carry(grid: PoseGrid, mdfs, step, bounds, settings) -> PoseGrid:
+    """The dilated support of both MDFs on the lattice ``step``, at most ``max_poses`` poses.
+
+    Over the cap the support threshold is raised (x1.5 at a time) until the
+    grid fits: the weakest poses go first.
+    """
+    w_sum = mdfs["narrow"] + mdfs["wide"]
+    threshold = settings.support_threshold
+    while True:
+        new_grid, _ = carry_support(
+            grid,
+            w_sum,
+            step,
+            threshold=threshold,
+            dilation=settings.support_dilation,
+            bounds=bounds,
+        )
+        if settings.max_poses is None or len(new_grid) <= settings.max_poses or threshold >= 1:
+            return new_grid
+        threshold = min(1.0, threshold * 1.5)
+
+
+def _uniform_start(state, images, rig, grid, settings):
+    """Latent images and MDFs from the uniform L0 estimate of each lens (``start="uniform"``)."""
+    for k in LENSES:
+        lens = rig.lens(k)
+        blur_k = settings.max_blur_px * lens.focal_px / rig.max_focal_px
+        st = uniform_start(_grey(images[k]), blur_k)
+        z = state["depth"][k]
+        z = z[np.isfinite(z)]
+        depth = float(np.median(z)) if z.size else math.inf
+        cor = lens_cor(rig.cor, rig.lens_baseline(k))
+        state["mdf"][k] = kernel_to_mdf(
+            st.kernel, rig.scaled(st.kernel_scale).lens(k), grid, depth=depth, cor=cor
+        )
+        state["latent"][k] = _resize(st.latent, state["rig"].lens(k))
 
 
 def _rgb_start(grey_latent, blurred_rgb):
@@ -451,16 +504,13 @@ def deblur(
                 state["latent"] = state["blurred_grey"]
                 steps.depth(state, settings)
                 state["latent"] = saved
+            if settings.start == "uniform":
+                t = time.perf_counter()
+                _uniform_start(state, images, rig, bounds, settings)
+                timings["start"] = time.perf_counter() - t
         else:
-            grid, w_sum = state["grid"], state["mdf"]["narrow"] + state["mdf"]["wide"]
-            new_grid, _ = carry_support(
-                grid,
-                w_sum,
-                bounds.step,
-                threshold=settings.support_threshold,
-                dilation=settings.support_dilation,
-                bounds=bounds,
-            )
+            grid = state["grid"]
+            new_grid = _carry(grid, state["mdf"], bounds.step, bounds, settings)
             state["mdf"] = {k: _resplat(grid, state["mdf"][k], new_grid) for k in LENSES}
             state["grid"] = new_grid
             state["latent"] = {k: _resize(state["latent"][k], rig_s.lens(k)) for k in LENSES}

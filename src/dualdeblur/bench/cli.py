@@ -20,7 +20,7 @@ from pathlib import Path
 
 from ..data import SCENES
 from ..synth import CONFIGS
-from .harness import DEFAULT_SIZE, METHODS, QUICK_SIZE
+from .harness import DEFAULT_SIZE, METHODS, QUICK_SIZE, TABLE_METHODS
 
 __all__ = ["add_bench_parser", "parse_size"]
 
@@ -178,7 +178,7 @@ def add_bench_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--methods",
         type=_method_list,
-        default=tuple(METHODS),
+        default=TABLE_METHODS,
         metavar="LIST",
         help=f"comma-separated methods among {', '.join(METHODS)}",
     )

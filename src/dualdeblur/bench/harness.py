@@ -41,7 +41,16 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..blur import LensBlur, WarpAdjoint
-from ..metrics import bad_pixel_ratio, depth_psnr, depth_rmse, ifc, psnr, ssim, vif
+from ..metrics import (
+    bad_pixel_ratio,
+    depth_psnr,
+    depth_rmse,
+    ifc,
+    psnr,
+    psnr_aligned,
+    ssim,
+    vif,
+)
 from ..pipeline import Settings, deblur
 from ..solve.depth import estimate_depth
 from ..solve.latent import TV_WEIGHT, tv_deblur
@@ -51,6 +60,7 @@ __all__ = [
     "BORDER",
     "DEFAULT_SIZE",
     "IMAGE_METRICS",
+    "TABLE_METHODS",
     "DEPTH_METRICS",
     "LENSES",
     "METHODS",
@@ -73,7 +83,7 @@ LENSES = ("narrow", "wide")
 #: the image border, which is not part of the scene.
 BORDER = 8
 #: Image metrics per lens, in the order of the tables.
-IMAGE_METRICS = ("psnr", "ssim", "ifc", "vif")
+IMAGE_METRICS = ("psnr", "psnr_aligned", "ssim", "ifc", "vif")
 #: Depth metrics of the narrow view: PSNR (dB, peak = true depth range), RMSE
 #: (metres) and the share of pixels off by more than 5 % of the true depth.
 DEPTH_METRICS = ("depth_psnr", "depth_rmse", "bad_pixel_ratio")
@@ -429,7 +439,10 @@ METHODS: dict[str, MethodFn] = {
     "dl-bmd-noprior": pipeline_method("dl-bmd-noprior", prior="none"),
     "l0-uniform": method_l0_uniform,
     "dl-bmd": pipeline_method("dl-bmd"),
+    "dl-bmd-l0-start": pipeline_method("dl-bmd-l0-start", start="uniform"),
 }
+#: The methods ``table-s1`` runs by default (the paper's table; the others on request).
+TABLE_METHODS = ("blurred", "oracle", "homography", "dl-bmd-noprior", "l0-uniform", "dl-bmd")
 
 
 def _resolve(methods) -> dict[str, MethodFn]:
@@ -517,6 +530,7 @@ def score(capture: Capture, estimate: Estimate, *, border: int = BORDER) -> dict
     for k in LENSES:
         e, r = getattr(estimate, k), getattr(t, k)
         out[(k, "psnr")] = psnr(e, r, border=border)
+        out[(k, "psnr_aligned")] = psnr_aligned(e, r, border=border)
         out[(k, "ssim")] = ssim(e, r, border=border)
         out[(k, "ifc")] = ifc(e, r, border=border)
         out[(k, "vif")] = vif(e, r, border=border)

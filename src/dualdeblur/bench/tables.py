@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..data import SCENES, load_scene
-from ..metrics import psnr
+from ..metrics import MAX_ALIGN_SHIFT_PX, psnr
 from ..synth import CONFIGS
 from ._output import (
     fmt_cell,
@@ -41,6 +41,7 @@ from .harness import (
     LENSES,
     METHODS,
     QUICK_SIZE,
+    TABLE_METHODS,
     bench_settings,
     blur_for_size,
     check_size,
@@ -207,7 +208,7 @@ def table_s1(
     seeds: Sequence[int] | None = None,
     size: tuple[int, int] | None = None,
     quick: bool = False,
-    methods: Sequence[str] = tuple(METHODS),
+    methods: Sequence[str] = TABLE_METHODS,
     unconstrained: bool = True,
     blur_px: float | None = None,
     progress: Callable[[str], None] | None = None,
@@ -234,7 +235,8 @@ def table_s1(
         Tiny images and :func:`bench_settings` ``(quick=True)``: a smoke test,
         not a measurement.
     methods : sequence of str
-        Names of :data:`dualdeblur.bench.harness.METHODS`, in table order.
+        Names of :data:`dualdeblur.bench.harness.METHODS`, in table order;
+        default :data:`dualdeblur.bench.harness.TABLE_METHODS`.
     unconstrained : bool
         Add the unconstrained-protocol block (narrow-wide, unequal exposure
         windows, random COR; thesis §5.5.2).
@@ -376,12 +378,20 @@ def _table_s1_markdown(means, fns, blocks, scenes, seeds, size, blur, quick, sec
     header2 = ["Method"]
     for b in blocks:
         s = SHORT[b]
-        header2 += [f"{s} SSIM n/w", f"{s} depth RMSE (m)", f"{s} bad pixels"]
+        header2 += [
+            f"{s} aligned PSNR n/w",
+            f"{s} SSIM n/w",
+            f"{s} depth RMSE (m)",
+            f"{s} bad pixels",
+        ]
     rows2 = []
     for m in fns:
         r = [m]
         for b in blocks:
             r += [
+                fmt_cell(means.get((m, b, "narrow", "psnr_aligned"), float("nan")))
+                + " / "
+                + fmt_cell(means.get((m, b, "wide", "psnr_aligned"), float("nan"))),
                 fmt_cell(means.get((m, b, "narrow", "ssim"), float("nan")), 3)
                 + " / "
                 + fmt_cell(means.get((m, b, "wide", "ssim"), float("nan")), 3),
@@ -407,8 +417,10 @@ def _table_s1_markdown(means, fns, blocks, scenes, seeds, size, blur, quick, sec
         + (" **Quick mode: a smoke test, not a measurement.**" if quick else ""),
         "",
         markdown_table(header, rows),
-        "More metrics (SSIM narrow / wide; depth RMSE in metres and share of pixels off "
-        "by more than 5 %, narrow view):",
+        "More metrics (PSNR after the best translation of up to "
+        f"{MAX_ALIGN_SHIFT_PX:g} px, narrow / wide: a blind estimate is defined up to a "
+        "global pose, Köhler et al. 2012; SSIM narrow / wide; depth RMSE in metres and "
+        "share of pixels off by more than 5 %, narrow view):",
         "",
         markdown_table(header2, rows2),
         "Mean run time per capture (s): "
@@ -584,6 +596,14 @@ def _ablation_markdown(means, rows, fns, scenes, seeds, size, blur, quick, prior
         ),
     ]
     extra = [
+        row(
+            "Aligned PSNR narrow",
+            lambda n: means.get((n, c, "narrow", "psnr_aligned"), float("nan")),
+        ),
+        row(
+            "Aligned PSNR wide",
+            lambda n: means.get((n, c, "wide", "psnr_aligned"), float("nan")),
+        ),
         row("SSIM narrow", lambda n: means.get((n, c, "narrow", "ssim"), float("nan")), 3),
         row("SSIM wide", lambda n: means.get((n, c, "wide", "ssim"), float("nan")), 3),
         row(
