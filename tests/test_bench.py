@@ -14,6 +14,7 @@ from dualdeblur.bench.harness import (
     BORDER,
     METHODS,
     QUICK_SIZE,
+    TABLE_METHODS,
     Estimate,
     bench_settings,
     blur_for_size,
@@ -58,14 +59,16 @@ def parser():
 
 # ----------------------------------------------------------------------- harness
 def test_registry_has_the_papers_methods():
-    assert list(METHODS) == [
+    assert TABLE_METHODS == (
         "blurred",
         "oracle",
         "homography",
         "dl-bmd-noprior",
         "l0-uniform",
         "dl-bmd",
-    ]
+    )
+    # the table's default methods first, then the ones run on request
+    assert list(METHODS) == [*TABLE_METHODS, "dl-bmd-l0-start"]
 
 
 def test_oracle_beats_the_blurred_input(capture):
