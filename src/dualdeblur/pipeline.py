@@ -379,9 +379,9 @@ def _carry(grid: PoseGrid, mdfs, step, bounds, settings) -> PoseGrid:
             dilation=settings.support_dilation,
             bounds=bounds,
         )
-        if settings.max_poses is None or len(new_grid) <= settings.max_poses or threshold >= 1:
+        if settings.max_poses is None or len(new_grid) <= settings.max_poses or threshold >= 0.99:
             return new_grid
-        threshold = min(1.0, threshold * 1.5)
+        threshold = min(0.99, threshold * 1.5)  # < 1: the heaviest pose always stays
 
 
 def _uniform_start(state, images, rig, grid, settings):
