@@ -318,3 +318,14 @@ def test_deblur_with_a_fixed_cor(tmp_path, capsys):
     )
     assert rc == 0, err
     assert json.loads((out / "result.json").read_text())["cor"] == [0.01, 0.1, -0.2]
+
+
+def test_deblur_with_the_uniform_start(tmp_path, capsys):
+    cap = tmp_path / "cap"
+    assert main(["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(cap)]) == 0
+    out = tmp_path / "res"
+    argv = ["deblur", str(cap), "-o", str(out), "--scales", "1", "--iterations", "1"]
+    rc, _, err = run([*argv, "--max-blur-px", "6", "--start", "uniform", "-q"], capsys)
+    assert rc == 0, err
+    result = json.loads((out / "result.json").read_text())
+    assert result["settings"]["start"] == "uniform" and result["timings_s"]["start"] > 0

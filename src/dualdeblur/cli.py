@@ -442,6 +442,13 @@ def _add_deblur(sub):
         "captures it drifts and makes the images worse (docs/benchmarks.md)",
     )
     p.add_argument(
+        "--start",
+        choices=("shock", "uniform"),
+        default="shock",
+        help="start of the alternation: the paper's (shock-filtered blurred images, delta "
+        "MDFs) or each lens's uniform L0 blind estimate (docs/mdf.md)",
+    )
+    p.add_argument(
         "--cor",
         type=float,
         nargs=3,
@@ -507,6 +514,7 @@ def cmd_deblur(args) -> int:
         max_blur_px=args.max_blur_px,
         prior=args.prior,
         estimate_cor=args.estimate_cor,
+        start=args.start,
         seed=args.seed,
     )
     _log(
@@ -546,7 +554,7 @@ def _add_evaluate(sub):
         description=(
             "Print PSNR and SSIM of each deblurred view against its sharp truth view (and of "
             "the blurred view, for reference, when the capture folder is next to truth/), the "
-            "PSNR after the best sub-pixel translation (<= 5 px; blind estimates are defined "
+            "PSNR after the best sub-pixel translation (<= 10 px; blind estimates are defined "
             "up to a global pose), and the depth RMSE (metres) over pixels the source saw "
             "(not disoccluded)."
         ),

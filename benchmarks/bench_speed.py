@@ -1,0 +1,127 @@
+"""End-to-end speed of DL-BMD (issue 3): a 1280x720 RGB narrow + wide pair.
+
+The capture is the motorcycle scene, narrow-wide, ``--blur-px`` (30) px of
+largest blur on the narrow lens, seed 0 (``make_capture``). Every run is a
+fresh subprocess (so ``ru_maxrss`` is its own peak memory) that simulates the
+capture, then times ``dualdeblur.deblur`` with the default settings (or
+``--settings``). Prints, per run and as the median over ``--repeat`` runs, the
+wall time, the peak resident memory, the time of every stage summed over all
+scales (COR, depth, MDF, latent; supplement S2f reports these for its MATLAB
+code) and of the final scale's last iteration.
+
+Usage::
+
+    python benchmarks/bench_speed.py [--repeat 3] [--size 1280x720] [--blur-px 30]
+        [--settings JSON] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import statistics
+import subprocess
+import sys
+
+STAGES = ("start", "depth", "cor", "mdf", "latent", "total")
+
+
+def child(size, blur_px, settings_json) -> dict:
+    import time
+
+    from dualdeblur.bench.harness import make_capture
+    from dualdeblur.data import load_scene
+    from dualdeblur.pipeline import Settings, deblur
+
+    cap = make_capture(
+        load_scene("motorcycle"), config="narrow-wide", seed=0, size=size, blur_px=blur_px
+    )
+    settings = Settings(**{"max_blur_px": blur_px, **json.loads(settings_json)})
+    rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    t0 = time.perf_counter()
+    res = deblur(cap.narrow, cap.wide, cap.rig, settings=settings)
+    wall = time.perf_counter() - t0
+    return {
+        "wall_s": wall,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+        "rss_after_simulation_mb": rss_before,
+        "stages_s": {k: float(v) for k, v in res.timings.items()},
+        "final_iteration_s": {k: float(v) for k, v in res.final_timings.items()},
+        "n_poses": int(len(res.poses)),
+    }
+
+
+def parse_size(text):
+    w, h = (int(v) for v in text.lower().split("x"))
+    return w, h
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3, help="runs (median reported)")
+    ap.add_argument("--size", type=parse_size, default=(1280, 720), help="WxH of both views")
+    ap.add_argument("--blur-px", type=float, default=30.0, help="largest blur, narrow lens")
+    ap.add_argument("--settings", default="{}", help="JSON object of Settings fields")
+    ap.add_argument("--json", default=None, help="also write the runs to this file")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(child(args.size, args.blur_px, args.settings)))
+        return 0
+    if args.repeat < 1:
+        ap.error("--repeat must be >= 1")
+    runs = []
+    for i in range(args.repeat):
+        cmd = [
+            sys.executable,
+            __file__,
+            "--child",
+            "--size",
+            f"{args.size[0]}x{args.size[1]}",
+            "--blur-px",
+            str(args.blur_px),
+            "--settings",
+            args.settings,
+        ]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        run = json.loads(out.stdout.strip().splitlines()[-1])
+        runs.append(run)
+        stages = ", ".join(f"{k} {v:.1f}" for k, v in run["stages_s"].items())
+        print(
+            f"run {i + 1}/{args.repeat}: {run['wall_s']:.1f} s, peak {run['peak_rss_mb']:.0f} MB;"
+            f" stages (s, all scales): {stages}",
+            flush=True,
+        )
+    med = {
+        "wall_s": statistics.median(r["wall_s"] for r in runs),
+        "peak_rss_mb": max(r["peak_rss_mb"] for r in runs),
+        "stages_s": {
+            k: statistics.median(r["stages_s"].get(k, 0.0) for r in runs)
+            for k in STAGES
+            if any(k in r["stages_s"] for r in runs)
+        },
+        "final_iteration_s": {
+            k: statistics.median(r["final_iteration_s"].get(k, 0.0) for r in runs)
+            for k in runs[0]["final_iteration_s"]
+        },
+    }
+    print(
+        json.dumps(
+            {
+                "size": args.size,
+                "blur_px": args.blur_px,
+                "settings": json.loads(args.settings),
+                "repeat": args.repeat,
+                **med,
+            }
+        )
+    )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"runs": runs, "median": med}, fh, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
