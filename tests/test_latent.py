@@ -119,7 +119,8 @@ def test_conjugate_gradient_errors():
 # ------------------------------------------------------------------ TV-ADMM
 def test_lensblur_is_a_blur_operator():
     assert isinstance(_operator(), BlurOperator)
-    assert TV_WEIGHT == 0.005
+    # S2f: 0.005 for ||M L - B||^2 + 0.005 ||grad L||_1 (thesis Eq. 5.18); ours has a 1/2
+    assert TV_WEIGHT == pytest.approx(0.005 / 2)
 
 
 def test_identity_operator_denoises():

@@ -74,7 +74,8 @@ class Settings:
         (default): the same, weighted by the exposure windows' overlap
         (intersection over union, 1 for equal windows); ``"none"``: no prior.
     tv_weight : float
-        TV weight of the latent step for images in [0, 1] (S2f: 0.005).
+        TV weight of the latent step for images in [0, 1] (S2f's 0.005 for a
+        data term without the 1/2 of ours: 0.0025).
     estimate_cor : bool
         Run the COR step (else the COR stays at its start). The paper runs
         it; off by default because, with today's blind MDFs, it drifts
@@ -89,8 +90,9 @@ class Settings:
         images (S2f: grey until the final scale's 5th iteration).
     tv_weight_intermediate : float
         TV weight of the grey intermediate latent images (ours: 0.02; the
-        paper's 0.005 is used for the final RGB images). A stronger prior in
-        the intermediate images gives cleaner edges for the MDF step.
+        paper's weight, ``tv_weight``, is used for the final RGB images). A
+        stronger prior in the intermediate images gives cleaner edges for the
+        MDF step.
     edge_prediction, shock_iterations, shock_sigma, keep_gradients
         The MDF step sees the shock-filtered latent image, and only its
         strongest ``keep_gradients`` share of gradients (Cho & Lee 2009).

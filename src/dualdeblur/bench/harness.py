@@ -11,7 +11,7 @@ evaluation (DESIGN.md §3, "Baselines"):
     (:func:`dualdeblur.solve.depth.estimate_depth`).
 ``"oracle"``
     Non-blind TV deblurring (:func:`dualdeblur.solve.latent.tv_deblur`, TV
-    weight 0.005, RGB, exact adjoint, :data:`ORACLE_MAX_ITER` ADMM
+    weight TV_WEIGHT (S2f), RGB, exact adjoint, :data:`ORACLE_MAX_ITER` ADMM
     iterations) with the **true** MDF (on the truth's pose grid), depth and
     COR; depth from the deblurred pair.
 ``"homography"``
@@ -326,7 +326,7 @@ def nonblind_deblur(
     poses : (N, 3) radians, optional; mdf : (N,), optional
         Default the true MDF on the truth's pose grid.
     tv_weight : float
-        TV weight for images in [0, 1] (S2f: 0.005).
+        TV weight for images in [0, 1] (default :data:`TV_WEIGHT`, S2f).
     max_iter : int
         ADMM iterations.
     blurred : (H, W, 3) float32, optional
@@ -365,7 +365,7 @@ def method_blurred(capture: Capture, settings: Settings) -> Estimate:
 
 
 def method_oracle(capture: Capture, settings: Settings) -> Estimate:
-    """Non-blind TV deblurring with the true MDF, depth and COR (RGB, TV 0.005)."""
+    """Non-blind TV deblurring with the true MDF, depth and COR (RGB, TV_WEIGHT)."""
     out = {k: nonblind_deblur(capture, k, tv_weight=TV_WEIGHT) for k in LENSES}
     zn, zw = pair_depth(capture, out["narrow"], out["wide"], settings)
     return Estimate(out["narrow"], out["wide"], zn, zw, "pair")

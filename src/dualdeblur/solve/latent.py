@@ -6,7 +6,8 @@ its blurred image ``B``, the latent (sharp) image is
     L = argmin_L  1/2 ||M L - B||^2 + lambda * TV(L)
 
 with the isotropic total variation ``TV(L) = sum_i ||(grad L)_i||_2``
-(supplement S2f: ``lambda = 0.005`` for images in [0, 1]). It is solved by
+(supplement S2f: ``lambda = 0.005`` on ``||M L - B||^2`` without the 1/2, thesis
+Eq. 5.18, i.e. ``lambda = 0.0025`` here, for images in [0, 1]). It is solved by
 ADMM (Boyd et al. 2011) with the split ``z = grad L``; the quadratic
 ``L``-update is solved by conjugate gradients. Only ``forward`` and
 ``adjoint`` of the operator are used (:class:`BlurOperator`), so a
@@ -48,9 +49,10 @@ __all__ = [
     "tv_deblur",
 ]
 
-#: TV weight of the latent-image step for images in [0, 1] (supplement S2f),
-#: with the data term written ``1/2 ||M L - B||^2``.
-TV_WEIGHT = 0.005
+#: TV weight of the latent-image step for images in [0, 1], with the data term
+#: written ``1/2 ||M L - B||^2``: the supplement's 0.005 (S2f) is for thesis
+#: Eq. 5.18, ``||M L - B||^2 + 0.005 ||grad L||_1`` (no 1/2), i.e. 0.0025 here.
+TV_WEIGHT = 0.0025
 
 #: Default ADMM penalty as a multiple of the TV weight (``rho = RHO_PER_WEIGHT * tv_weight``);
 #: measured on the motorcycle oracle, docs/latent.md.
@@ -289,8 +291,8 @@ def tv_deblur(
     blurred : (H, W) or (H, W, C) float ndarray, values in [0, 1]
         The blurred image ``B``.
     tv_weight : float
-        ``lambda`` >= 0; default :data:`TV_WEIGHT` = 0.005 (S2f), for images
-        in [0, 1] and the data term ``1/2 ||M L - B||^2``.
+        ``lambda`` >= 0; default :data:`TV_WEIGHT` = 0.0025 (S2f's 0.005 without
+        the 1/2), for images in [0, 1] and the data term ``1/2 ||M L - B||^2``.
     x0 : ndarray, shape of `blurred`, optional
         Starting latent image (warm start, e.g. the previous DL-BMD
         iteration's); default `blurred`.
