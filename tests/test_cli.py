@@ -250,6 +250,14 @@ def test_deblur_evaluate_round_trip(tmp_path, capsys):
     assert "narrow" in stdout and "depth RMSE" in stdout
     ev = json.loads((tmp_path / "ev.json").read_text())
     assert ev["narrow"]["psnr"] > 10 and ev["wide"]["psnr_blurred"] > 10
+    # the capture folder is next to truth/: depth from the blurred pair and the reblur residual
+    assert "depth RMSE from the blurred pair" in stdout and "reblur residual" in stdout
+    for k in ("narrow", "wide"):
+        assert 0 < ev[k]["depth_rmse_blurred_pair_m"] < 100
+        assert 0 < ev[k]["reblur_rms_255"] < 50
+    assert ev["noise_sigma_255"] > 0
+    lo, hi = sorted(ev[k]["reblur_rms_255"] for k in ("narrow", "wide"))
+    assert lo <= ev["reblur_rms_255"] <= hi
 
 
 @pytest.mark.parametrize(

@@ -556,7 +556,10 @@ def _add_evaluate(sub):
             "the blurred view, for reference, when the capture folder is next to truth/), the "
             "PSNR after the best sub-pixel translation (<= 10 px; blind estimates are defined "
             "up to a global pose), and the depth RMSE (metres) over pixels the source saw "
-            "(not disoccluded)."
+            "(not disoccluded). With the capture folder next to truth/, also the depth RMSE "
+            "of the blurred pair and the reblur residual (the result blurred with its own "
+            "MDFs, depth and COR against the input, RMS in grey levels of 255, beside the "
+            "capture's noise)."
         ),
     )
     p.add_argument("result", type=Path, metavar="OUT")
@@ -609,7 +612,55 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
     out["cor_error_m"] = float(
         np.linalg.norm(np.asarray(res["meta"]["cor"]) - np.asarray(meta["cor"]))
     )
+    capture = truth_dir.parent
+    if all((capture / f).is_file() for f in ("narrow.png", "wide.png", "rig.toml")):
+        extra = _blurred_pair_figures(res, capture, truth_dir, masks, border)
+        for k in ("narrow", "wide"):
+            out[k].update(extra.pop(k))
+        out.update(extra)
+    if "noise_sigma_255" in meta:
+        out["noise_sigma_255"] = float(meta["noise_sigma_255"])
     return out
+
+
+def _blurred_pair_figures(res, capture, truth_dir, masks, border) -> dict:
+    """Depth RMSE from the blurred pair, and how well the result reblurs to its input.
+
+    The reblur residual is the deblurred image blurred with the estimated MDF,
+    depth and COR against the blurred input, RMS over both views' pixels inside
+    ``border`` (grey levels of 255): a consistent estimate is near the noise level.
+    """
+    from .blur import LensBlur
+    from .camera import read_rig
+    from .data import read_image
+    from .metrics import depth_rmse
+    from .solve.depth import estimate_depth
+
+    rig = read_rig(capture / "rig.toml")
+    blurred = {k: read_image(capture / f"{k}.png") for k in ("narrow", "wide")}
+    grey = {k: blurred[k].mean(axis=2).astype(np.float32) for k in blurred}
+    est = estimate_depth(grey["narrow"], grey["wide"], rig)
+    out = {}
+    for k, z in (("narrow", est.narrow), ("wide", est.wide)):
+        zt = np.load(truth_dir / f"depth_{k}.npy")
+        seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
+        out[k] = {"depth_rmse_blurred_pair_m": depth_rmse(z, zt, mask=seen, border=border)}
+    est_rig = rig.with_cor(res["meta"]["cor"])
+    sq, n = 0.0, 0
+    for k in ("narrow", "wide"):
+        op = LensBlur.from_rig(
+            est_rig, k, res[f"depth_{k}"], res["poses"], res[f"mdf_{k}"], cache_maps=False
+        )
+        r = op.forward(res[k]) - blurred[k]
+        r = r[border : r.shape[0] - border, border : r.shape[1] - border]
+        sq += float(np.sum(r.astype(np.float64) ** 2))
+        n += r.size
+        out[k]["reblur_rms_255"] = 255.0 * float(np.sqrt(np.mean(r.astype(np.float64) ** 2)))
+    out["reblur_rms_255"] = 255.0 * float(np.sqrt(sq / n))
+    return out
+
+
+LENS_NAMES = ("narrow", "wide")
 
 
 def cmd_evaluate(args) -> int:
@@ -632,6 +683,17 @@ def cmd_evaluate(args) -> int:
         "up to a global pose)"
     )
     print(f"COR error: {fig['cor_error_m']:.3f} m")
+    if "reblur_rms_255" in fig:
+        print(
+            "depth RMSE from the blurred pair (m): "
+            + ", ".join(f"{k} {fig[k]['depth_rmse_blurred_pair_m']:.3f}" for k in LENS_NAMES)
+        )
+        noise = fig.get("noise_sigma_255")
+        print(
+            f"reblur residual (result reblurred with its MDFs, depth and COR vs the input): "
+            f"RMS {fig['reblur_rms_255']:.2f} / 255"
+            + (f" (the capture's noise: sigma {noise:.2f} / 255)" if noise is not None else "")
+        )
     if args.json is not None:
         args.json.write_text(json.dumps(fig, indent=2) + "\n")
     return 0
