@@ -141,6 +141,11 @@ def test_pipeline_method_resets_the_cor_and_passes_settings(capture, monkeypatch
     assert np.all(seen["cor"] == 0)  # blind: the true COR is not given away
     assert seen["settings"].prior == "none" and not seen["settings"].estimate_cor
     assert est.depth_source == "method"
+    # a method with a COR is scored on it: here it stayed at the start, the optical centre
+    sc = score(capture, est)
+    true_dist = float(np.linalg.norm(capture.truth.cor))
+    assert sc[("rig", "cor_error_m")] == pytest.approx(true_dist)
+    assert sc[("rig", "cor_start_error_m")] == pytest.approx(true_dist)
 
 
 def test_progress_one_line_per_method(capture):

@@ -523,7 +523,9 @@ def score(capture: Capture, estimate: Estimate, *, border: int = BORDER) -> dict
         ``("narrow" | "wide", m)`` for ``m`` in :data:`IMAGE_METRICS`, and
         ``("narrow", m)`` for ``m`` in :data:`DEPTH_METRICS` over the pixels
         the source saw (``~truth.masks["disoccluded_narrow"]``); depth RMSE in
-        metres, bad-pixel ratio in [0, 1].
+        metres, bad-pixel ratio in [0, 1]. Methods that estimate a COR (their
+        ``extra["cor"]``) also get ``("rig", "cor_error_m")`` and
+        ``("rig", "cor_start_error_m")`` (the start's, the optical centre), metres.
     """
     t = _truth(capture)
     out = {}
@@ -539,4 +541,9 @@ def score(capture: Capture, estimate: Estimate, *, border: int = BORDER) -> dict
     out[("narrow", "depth_psnr")] = depth_psnr(z, zt, mask=seen, border=border)
     out[("narrow", "depth_rmse")] = depth_rmse(z, zt, mask=seen, border=border)
     out[("narrow", "bad_pixel_ratio")] = bad_pixel_ratio(z, zt, mask=seen, border=border)
+    if "cor" in estimate.extra and estimate.extra["cor"] is not None:
+        # the blind methods start at the optical centre (_blind_rig)
+        cor_t = np.asarray(t.cor, np.float64)
+        out[("rig", "cor_error_m")] = float(np.linalg.norm(estimate.extra["cor"] - cor_t))
+        out[("rig", "cor_start_error_m")] = float(np.linalg.norm(cor_t))
     return out

@@ -614,6 +614,12 @@ def _ablation_markdown(means, rows, fns, scenes, seeds, size, blur, quick, prior
             lambda n: means.get((n, c, "narrow", "bad_pixel_ratio"), float("nan")),
             3,
         ),
+        row("COR error (m)", lambda n: means.get((n, c, "rig", "cor_error_m"), float("nan")), 3),
+        row(
+            "COR error at the start (m)",
+            lambda n: means.get((n, c, "rig", "cor_start_error_m"), float("nan")),
+            3,
+        ),
     ]
     paper = [
         ["Image"] + [f"{v:.2f}" for v in PAPER_TABLE_5_2["image"]],
