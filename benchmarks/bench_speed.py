@@ -7,7 +7,8 @@ capture, then times ``dualdeblur.deblur`` with the default settings (or
 ``--settings``). Prints, per run and as the median over ``--repeat`` runs, the
 wall time, the peak resident memory, the time of every stage summed over all
 scales (COR, depth, MDF, latent; supplement S2f reports these for its MATLAB
-code) and of the final scale's last iteration.
+code) and of the final scale's last iteration. The deblurring's progress
+lines go to stderr as it runs.
 
 Usage::
 
@@ -40,7 +41,11 @@ def child(size, blur_px, settings_json) -> dict:
     settings = Settings(**{"max_blur_px": blur_px, **json.loads(settings_json)})
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t0 = time.perf_counter()
-    res = deblur(cap.narrow, cap.wide, cap.rig, settings=settings)
+
+    def say(msg):  # progress on stderr, which the parent passes through
+        print(f"  [{time.perf_counter() - t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
+
+    res = deblur(cap.narrow, cap.wide, cap.rig, settings=settings, progress=say)
     wall = time.perf_counter() - t0
     return {
         "wall_s": wall,
@@ -84,7 +89,7 @@ def main(argv=None):
             "--settings",
             args.settings,
         ]
-        out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        out = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, check=True)
         run = json.loads(out.stdout.strip().splitlines()[-1])
         runs.append(run)
         stages = ", ".join(f"{k} {v:.1f}" for k, v in run["stages_s"].items())
