@@ -1,7 +1,9 @@
 """End-to-end speed of DL-BMD (issue 3): a 1280x720 RGB narrow + wide pair.
 
 The capture is the motorcycle scene, narrow-wide, ``--blur-px`` (30) px of
-largest blur on the narrow lens, seed 0 (``make_capture``). Every run is a
+largest blur on the narrow lens, seed 0 (``make_capture``); the bundled scene
+is enlarged (bicubic, nearest for depth) by the smallest whole factor that the
+simulator accepts for the view size (4 for 1280x720). Every run is a
 fresh subprocess (so ``ru_maxrss`` is its own peak memory) that simulates the
 capture, then times ``dualdeblur.deblur`` with the default settings (or
 ``--settings``). Prints, per run and as the median over ``--repeat`` runs, the
@@ -30,14 +32,45 @@ STAGES = ("start", "depth", "cor", "mdf", "latent", "total")
 
 def child(size, blur_px, settings_json) -> dict:
     import time
+    from dataclasses import replace
+
+    import cv2
+    import numpy as np
 
     from dualdeblur.bench.harness import make_capture
     from dualdeblur.data import load_scene
     from dualdeblur.pipeline import Settings, deblur
 
-    cap = make_capture(
-        load_scene("motorcycle"), config="narrow-wide", seed=0, size=size, blur_px=blur_px
-    )
+    scene = load_scene("motorcycle")
+    for factor in range(1, 9):
+        # the bundled scene is too small for 1280x720 views (the simulator does not
+        # upsample): enlarge it first; a speed benchmark needs a realistic blur, not detail
+        big = replace(
+            scene,
+            image=cv2.resize(
+                scene.image, None, fx=factor, fy=factor, interpolation=cv2.INTER_CUBIC
+            )
+            .clip(0, 1)
+            .astype(np.float32),
+            depth=cv2.resize(
+                scene.depth, None, fx=factor, fy=factor, interpolation=cv2.INTER_NEAREST
+            ),
+            valid=None
+            if scene.valid is None
+            else cv2.resize(
+                scene.valid.astype(np.uint8),
+                None,
+                fx=factor,
+                fy=factor,
+                interpolation=cv2.INTER_NEAREST,
+            ).astype(bool),
+        )
+        try:
+            cap = make_capture(big, config="narrow-wide", seed=0, size=size, blur_px=blur_px)
+            break
+        except ValueError as err:
+            if "upsample" not in str(err) or factor == 8:
+                raise
     settings = Settings(**{"max_blur_px": blur_px, **json.loads(settings_json)})
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t0 = time.perf_counter()
@@ -45,7 +78,8 @@ def child(size, blur_px, settings_json) -> dict:
     def say(msg):  # progress on stderr, which the parent passes through
         print(f"  [{time.perf_counter() - t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
 
-    res = deblur(cap.narrow, cap.wide, cap.rig, settings=settings, progress=say)
+    rig = cap.rig.with_cor(np.zeros(3))  # blind: the COR starts at the optical centre
+    res = deblur(cap.narrow, cap.wide, rig, settings=settings, progress=say)
     wall = time.perf_counter() - t0
     return {
         "wall_s": wall,
