@@ -661,9 +661,6 @@ def _blurred_pair_figures(res, capture, truth_dir, masks, border) -> dict:
     return out
 
 
-LENS_NAMES = ("narrow", "wide")
-
-
 def cmd_evaluate(args) -> int:
     if args.json is not None and args.json.exists():
         raise CLIError(f"{args.json} already exists; choose another file")
@@ -685,10 +682,8 @@ def cmd_evaluate(args) -> int:
     )
     print(f"COR error: {fig['cor_error_m']:.3f} m")
     if "reblur_rms_255" in fig:
-        print(
-            "depth RMSE from the blurred pair (m): "
-            + ", ".join(f"{k} {fig[k]['depth_rmse_blurred_pair_m']:.3f}" for k in LENS_NAMES)
-        )
+        pair = [f"{k} {fig[k]['depth_rmse_blurred_pair_m']:.3f}" for k in ("narrow", "wide")]
+        print("depth RMSE from the blurred pair (m): " + ", ".join(pair))
         noise = fig.get("noise_sigma_255")
         print(
             f"reblur residual (result reblurred with its MDFs, depth and COR vs the input): "
