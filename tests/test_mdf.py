@@ -125,6 +125,18 @@ def test_uniform_and_gradient_sampling_recover_the_mdf(problem):
         assert np.abs(w - true).sum() < 0.15, sampling
 
 
+def test_tikhonov_constraint_recovers_the_mdf(problem):
+    op, img, blurred, true, grid = problem
+    w, info = estimate_mdf(op, img, blurred, border=6, constraint="tikhonov", tikhonov=1e-4)
+    assert w.sum() == pytest.approx(1.0) and w.min() >= 0
+    assert np.abs(w - true).sum() < 0.15
+    # a large weight spreads the mass over more poses (it shrinks towards 0, not a vertex)
+    wide, _ = estimate_mdf(
+        op, img, blurred, border=6, constraint="tikhonov", tikhonov=10.0, tikhonov_threshold=0
+    )
+    assert (wide > 1e-6).sum() > (w > 1e-6).sum()
+
+
 def test_pair_recovers_both_mdfs_and_couples_them(problem):
     op, img, blurred, true, grid = problem
     ops = {"narrow": op, "wide": op}
@@ -148,8 +160,10 @@ def test_errors(problem):
         estimate_mdf(op, img, blurred, prior=np.ones(3), alpha=1)
     with pytest.raises(ValueError, match=r"alpha must be >= 0"):
         estimate_mdf(op, img, blurred, alpha=-1)
-    with pytest.raises(ValueError, match=r"constraint must be 'simplex' or 'lasso'"):
+    with pytest.raises(ValueError, match=r"constraint must be 'simplex', 'lasso' or 'tikhonov'"):
         estimate_mdf(op, img, blurred, constraint="l2")
+    with pytest.raises(ValueError, match=r"need tikhonov >= 0 and tikhonov_threshold in \[0, 1\)"):
+        estimate_mdf(op, img, blurred, constraint="tikhonov", tikhonov=-1)
     with pytest.raises(ValueError, match=r"grey \(H, W\) images"):
         image_gradients(np.zeros((4, 4, 3)))
     with pytest.raises(ValueError, match=r"C must be \(2, 2\)"):

@@ -146,6 +146,7 @@ def test_carry_caps_the_pose_grid():
     [
         (dict(start="l1"), r"start must be 'shock' or 'uniform'"),
         (dict(max_poses=0), r"max_poses must be >= 1 or None"),
+        (dict(mdf_constraint="lasso"), r"mdf_constraint must be 'simplex' or 'tikhonov'"),
     ],
 )
 def test_bad_start_settings(kwargs, match):

@@ -39,7 +39,7 @@ from .poses import PoseGrid, carry_support, pose_grid, splat_to_grid
 from .solve.cor import estimate_cor
 from .solve.depth import DEFAULT_DEPTH_BOUNDS, estimate_depth
 from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
-from .solve.mdf import ALPHA_BASE, LAMBDA3, estimate_mdf, estimate_mdf_pair
+from .solve.mdf import ALPHA_BASE, LAMBDA3, TIKHONOV_WEIGHT, estimate_mdf, estimate_mdf_pair
 from .solve.start import kernel_to_mdf, uniform_start
 
 __all__ = ["LENSES", "Result", "Settings", "Steps", "deblur", "exposure_overlap"]
@@ -115,6 +115,11 @@ class Settings:
         (:func:`dualdeblur.solve.mdf.estimate_mdf_pair`) instead of the paper's
         one lens at a time with the other's MDF as prior (the default: it
         measured better on the motorcycle capture, docs/mdf.md).
+    mdf_constraint : {"simplex", "tikhonov"}
+        Constraint of the one-lens MDF step (:func:`dualdeblur.solve.mdf.estimate_mdf`):
+        the probability simplex (default) or non-negative least squares with a
+        Tikhonov term of relative weight ``mdf_tikhonov`` and Pan et al.'s
+        clean-up (ours; docs/mdf.md).
     support_threshold, support_dilation
         MDF weights below ``support_threshold * max`` are dropped; the support
         kept for the next estimate is dilated by ``support_dilation`` steps.
@@ -150,6 +155,8 @@ class Settings:
     mdf_max_pixels: int = 20000
     mdf_sampling: str = "uniform"
     mdf_joint: bool = False
+    mdf_constraint: str = "simplex"
+    mdf_tikhonov: float = TIKHONOV_WEIGHT
     mdf_fraction: float = 0.3
     cor_max_pixels: int = 60000
     support_threshold: float = 0.02
@@ -177,6 +184,10 @@ class Settings:
             raise ValueError(f"prior must be 'window', 'plain' or 'none', got {self.prior!r}")
         if self.model not in ("dual-lens", "homography"):
             raise ValueError(f"model must be 'dual-lens' or 'homography', got {self.model!r}")
+        if self.mdf_constraint not in ("simplex", "tikhonov"):
+            raise ValueError(
+                f"mdf_constraint must be 'simplex' or 'tikhonov', got {self.mdf_constraint!r}"
+            )
         if self.start not in ("shock", "uniform"):
             raise ValueError(f"start must be 'shock' or 'uniform', got {self.start!r}")
         if self.max_poses is not None and self.max_poses < 1:
@@ -308,6 +319,8 @@ def mdf_step(state, settings):
                 alpha=alpha,
                 lam=settings.lambda3,
                 x0=state["mdf"][k],
+                constraint=settings.mdf_constraint,
+                tikhonov=settings.mdf_tikhonov,
                 **select,
             )
             state["last"][f"mdf_info_{k}"] = info

@@ -31,6 +31,8 @@ from ._bins import iter_bins
 
 __all__ = [
     "LAMBDA3",
+    "TIKHONOV_THRESHOLD",
+    "TIKHONOV_WEIGHT",
     "MdfInfo",
     "estimate_mdf",
     "estimate_mdf_pair",
@@ -45,6 +47,12 @@ __all__ = [
 
 #: Sparsity weight of the MDF (S2f: "sparsity regularization (lambda3) as 0.01").
 LAMBDA3 = 0.01
+#: Relative Tikhonov weight of ``estimate_mdf(constraint="tikhonov")`` (ours; a
+#: multiple of the Gram matrix's mean diagonal).
+TIKHONOV_WEIGHT = 0.01
+#: Weights below this share of the largest are dropped after the Tikhonov step
+#: (as Pan et al. 2014 clean their kernels).
+TIKHONOV_THRESHOLD = 0.05
 #: Base of the DL-prior weight schedule: ``alpha = 5^((9-i)/2)`` at scale ``i`` (S2f).
 ALPHA_BASE = 5.0
 
@@ -349,6 +357,8 @@ def estimate_mdf(
     pixels=None,
     constraint: str = "simplex",
     keep_gradients: float = 1.0,
+    tikhonov: float = TIKHONOV_WEIGHT,
+    tikhonov_threshold: float = TIKHONOV_THRESHOLD,
     **select_kw,
 ) -> tuple[np.ndarray, dict]:
     """One MDF step (Eq. S11): the MDF of one lens given its latent image.
@@ -372,6 +382,14 @@ def estimate_mdf(
         motion exactly and the free LASSO inflates the mass to make up for it
         (1.36 on the motorcycle capture), which the rescaling then loses:
         reblur PSNR 30.6 dB against 43.9 dB with the simplex (docs/mdf.md).
+        ``"tikhonov"`` (ours, in the spirit of the kernel step of Pan et al.
+        2014): non-negative least squares with ``tikhonov * mean(diag C) *
+        ||w||^2`` instead of the simplex, then weights below
+        ``tikhonov_threshold * max`` set to 0 and the rest normalised; the
+        quadratic penalty spreads the mass instead of concentrating it
+        (docs/mdf.md, "Blind behaviour").
+    tikhonov, tikhonov_threshold : float
+        Relative Tikhonov weight and clean-up threshold of ``"tikhonov"``.
 
     Returns
     -------
@@ -391,9 +409,22 @@ def estimate_mdf(
     if prior is not None and alpha > 0:
         C = C + alpha * np.eye(n)
         d = d + alpha * prior
-    if constraint not in ("simplex", "lasso"):
-        raise ValueError(f"constraint must be 'simplex' or 'lasso', got {constraint!r}")
-    w, info = nonneg_lasso_gram(C, d, lam=lam, x0=x0, simplex=constraint == "simplex")
+    if constraint not in ("simplex", "lasso", "tikhonov"):
+        raise ValueError(
+            f"constraint must be 'simplex', 'lasso' or 'tikhonov', got {constraint!r}"
+        )
+    if constraint == "tikhonov":
+        if tikhonov < 0 or not 0 <= tikhonov_threshold < 1:
+            raise ValueError(
+                f"need tikhonov >= 0 and tikhonov_threshold in [0, 1), got {tikhonov}, "
+                f"{tikhonov_threshold}"
+            )
+        C = C + (tikhonov * float(np.trace(C)) / n) * np.eye(n)
+        w, info = nonneg_lasso_gram(C, d, lam=0.0, x0=x0)
+        if w.max(initial=0.0) > 0:
+            w = np.where(w >= tikhonov_threshold * w.max(), w, 0.0)
+    else:
+        w, info = nonneg_lasso_gram(C, d, lam=lam, x0=x0, simplex=constraint == "simplex")
     total = w.sum()
     if total > 0:
         w = w / total
