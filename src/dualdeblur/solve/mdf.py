@@ -372,7 +372,8 @@ def estimate_mdf(
     alpha : float, DL-prior weight (:func:`prior_weight`); 0 disables it
     lam : float, sparsity weight (:data:`LAMBDA3`)
     x0 : (N,) optional warm start
-    pixels : optional flat pixel indices (default: strong gradients per bin)
+    pixels : optional flat pixel indices (default: chosen by ``sampling``, see
+        :func:`mdf_system`)
     constraint : {"simplex", "lasso"}
         ``"simplex"`` (default): ``w >= 0, sum w = 1`` — an MDF is the
         fraction of the exposure spent at each pose, so it is a distribution;

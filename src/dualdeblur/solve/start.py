@@ -22,6 +22,7 @@ alignment, :func:`dualdeblur.metrics.psnr_aligned`).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import cv2
@@ -121,8 +122,6 @@ def uniform_start(grey, kernel_size_px: float, *, max_side: int = START_MAX_SIDE
     -------
     UniformStart
     """
-    import time
-
     from ..baselines.l0_uniform import l0_blind_deblur
 
     t0 = time.perf_counter()
