@@ -333,7 +333,11 @@ def test_deblur_with_the_uniform_start(tmp_path, capsys):
     assert main(["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(cap)]) == 0
     out = tmp_path / "res"
     argv = ["deblur", str(cap), "-o", str(out), "--scales", "1", "--iterations", "1"]
-    rc, _, err = run([*argv, "--max-blur-px", "6", "--start", "uniform", "-q"], capsys)
+    rc, _, err = run(
+        [*argv, "--max-blur-px", "6", "--start", "uniform", "--no-centre", "--max-roll-px", "2"],
+        capsys,
+    )
     assert rc == 0, err
     result = json.loads((out / "result.json").read_text())
     assert result["settings"]["start"] == "uniform" and result["timings_s"]["start"] > 0
+    assert result["settings"]["centre"] is False and result["settings"]["max_roll_px"] == 2

@@ -78,3 +78,54 @@ def test_bad_inputs():
         deblur(bad, cap.wide, cap.rig)
     with pytest.raises(ValueError, match=r"must be in \[0, 1\]"):
         deblur(cap.narrow * 255, cap.wide, cap.rig)
+
+
+def test_centre_mdfs_keeps_the_blur_and_moves_the_mean_pose_to_the_identity(small_rig):
+    import cv2
+
+    from dualdeblur.blur import LensBlur
+    from dualdeblur.pipeline import LENSES, centre_mdfs
+    from dualdeblur.poses import pose_grid
+
+    rig = small_rig
+    bounds = pose_grid(rig, 8.0)
+    rng = np.random.default_rng(3)
+    # an MDF well off the identity: 5 poses around lattice (3, -2, 0)
+    pick = np.flatnonzero(
+        np.all(np.abs(bounds.indices - np.array([3, -2, 0])) <= [1, 1, 0], axis=1)
+    )[:5]
+    grid = bounds.subset(pick)
+    w = rng.random(len(grid)) + 0.5
+    w /= w.sum()
+    img = rng.random((12, 16)).astype(np.float32)
+    img = cv2.resize(img, (64, 48), interpolation=cv2.INTER_CUBIC)
+    depth = {k: np.full(rig.lens(k).shape, 3.0, np.float32) for k in LENSES}
+    state = {
+        "rig": rig,
+        "model": "dual-lens",
+        "grid": grid,
+        "bounds": bounds,
+        "mdf": {k: w.copy() for k in LENSES},
+        "latent": {k: img.copy() for k in LENSES},
+        "depth": {k: d.copy() for k, d in depth.items()},
+        "depth_wide_measured": np.ones(rig.wide.shape, bool),
+    }
+    before = {k: LensBlur.from_rig(rig, k, depth[k], grid.poses, w).forward(img) for k in LENSES}
+    expected = np.rint(w @ grid.indices)
+    assert np.abs(expected).sum() >= 3
+    np.testing.assert_array_equal(centre_mdfs(state), expected)
+    new = state["grid"]
+    for k in LENSES:
+        mean = state["mdf"][k] @ new.indices
+        assert np.all(np.abs(mean) <= 0.5 + 1e-9)
+        after = LensBlur.from_rig(rig, k, state["depth"][k], new.poses, state["mdf"][k]).forward(
+            state["latent"][k]
+        )
+        inner = (slice(6, -6), slice(6, -6))
+        err = np.abs(after - before[k])[inner].max()
+        moved = np.abs(state["latent"][k] - img)[inner].max()
+        assert err < 0.1 * moved, (k, err, moved)
+    # already centred: nothing moves
+    latent = state["latent"]["narrow"].copy()
+    np.testing.assert_array_equal(centre_mdfs(state), [0, 0, 0])
+    np.testing.assert_array_equal(state["latent"]["narrow"], latent)

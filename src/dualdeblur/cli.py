@@ -450,6 +450,22 @@ def _add_deblur(sub):
         "MDFs) or each lens's uniform L0 blind estimate (docs/mdf.md)",
     )
     p.add_argument(
+        "--max-roll-px",
+        type=float,
+        default=0.0,
+        help="largest roll (in-plane rotation) the pose grid covers, pixels at the image "
+        "corner; 0: pan and tilt only, measured better on simulated hand shake "
+        "(docs/mdf.md)",
+    )
+    p.add_argument(
+        "--no-centre",
+        dest="centre",
+        action="store_false",
+        help="keep the MDFs where the alternation leaves them; by default they are centred "
+        "on their mean pose after every MDF step, so the result lines up with the input "
+        "(docs/mdf.md)",
+    )
+    p.add_argument(
         "--cor",
         type=float,
         nargs=3,
@@ -516,6 +532,8 @@ def cmd_deblur(args) -> int:
         prior=args.prior,
         estimate_cor=args.estimate_cor,
         start=args.start,
+        centre=args.centre,
+        max_roll_px=args.max_roll_px,
         seed=args.seed,
     )
     _log(

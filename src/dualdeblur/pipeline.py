@@ -63,8 +63,13 @@ class Settings:
         Largest blur (pixels, full size, on the longer lens) the pose grid covers
         (S2f's timing example: 30 px).
     max_roll_px : float or None
-        Largest roll motion at the image corner (pixels); default
-        ``max_blur_px / 4`` (our choice: hand shake rolls little, Köhler et al.).
+        Largest roll motion at the image corner (pixels). Default 0: the MDF
+        lives on pan and tilt only (ours: on ``dualdeblur bench table-s1``,
+        whose trajectories do roll, the roll axis added more ambiguity than
+        it explained: mean aligned gain +3.21 dB without it against +1.31 dB
+        with ``max_blur_px / 4`` of roll, and a third of the run time;
+        docs/mdf.md). ``None``: ``max_blur_px / 4``, the 3-D rotations of the
+        paper.
     lambda3 : float
         MDF sparsity weight (S2f: 0.01).
     alpha_base : float
@@ -115,11 +120,12 @@ class Settings:
         (:func:`dualdeblur.solve.mdf.estimate_mdf_pair`) instead of the paper's
         one lens at a time with the other's MDF as prior (the default: it
         measured better on the motorcycle capture, docs/mdf.md).
-    mdf_constraint : {"simplex", "tikhonov"}
+    mdf_constraint : {"tikhonov", "simplex"}
         Constraint of the one-lens MDF step (:func:`dualdeblur.solve.mdf.estimate_mdf`):
-        the probability simplex (default) or non-negative least squares with a
-        Tikhonov term of relative weight ``mdf_tikhonov`` and Pan et al.'s
-        clean-up (ours; docs/mdf.md).
+        non-negative least squares with a Tikhonov term of relative weight
+        ``mdf_tikhonov`` and Pan et al.'s clean-up (default; ours, measured
+        better than the simplex with the pan/tilt grid, docs/mdf.md) or the
+        probability simplex.
     support_threshold, support_dilation
         MDF weights below ``support_threshold * max`` are dropped; the support
         kept for the next estimate is dilated by ``support_dilation`` steps.
@@ -136,6 +142,13 @@ class Settings:
         ``"shock"``: the paper's start (shock-filtered blurred images, delta
         MDFs). ``"uniform"``: each lens's latent image and MDF start from the
         uniform L0 blind estimate (:mod:`dualdeblur.solve.start`; ours).
+    centre : bool
+        After every MDF step, move both MDFs by the lattice step nearest to
+        their mean pose and warp the latent images (and depth maps) by it
+        (:func:`centre_mdfs`; ours, as kernel estimators centre their kernels).
+        A blind estimate is defined only up to a global pose; this fixes it at
+        the blur's mean pose, where the blurred input itself sits, so the
+        result stays registered with the input.
     seed : int, for the pixel subsampling of the MDF step
     """
 
@@ -143,7 +156,7 @@ class Settings:
     iterations: int = 6
     scale_factor: float = 1.0 / math.sqrt(2.0)
     max_blur_px: float = 30.0
-    max_roll_px: float | None = None
+    max_roll_px: float | None = 0.0
     lambda3: float = LAMBDA3
     alpha_base: float = ALPHA_BASE
     prior: str = "window"
@@ -155,7 +168,7 @@ class Settings:
     mdf_max_pixels: int = 20000
     mdf_sampling: str = "uniform"
     mdf_joint: bool = False
-    mdf_constraint: str = "simplex"
+    mdf_constraint: str = "tikhonov"
     mdf_tikhonov: float = TIKHONOV_WEIGHT
     mdf_fraction: float = 0.3
     cor_max_pixels: int = 60000
@@ -173,6 +186,7 @@ class Settings:
     keep_gradients: float = 0.1
     cor_from_scale: int = 3
     start: str = "shock"
+    centre: bool = True
     seed: int = 0
 
     def __post_init__(self):
@@ -334,6 +348,52 @@ def mdf_step(state, settings):
     for k in LENSES:
         state["mdf"][k] = _resplat(grid, state["mdf"][k], new_grid)
     state["grid"] = new_grid
+    if settings.centre:
+        state["last"]["centre_shift"] = centre_mdfs(state)
+
+
+def centre_mdfs(state) -> np.ndarray:
+    """Fix the global-pose ambiguity: move the MDFs' mean pose to the identity.
+
+    ``B = sum_p w_p W_p L`` is unchanged (to first order in the rotation) when
+    the poses become ``p - c`` and the latent image ``W_c L``. ``c`` is the
+    lattice point nearest the mean pose of both MDFs (their average, so the
+    two lenses keep their relative pose), so the MDF weights move without
+    resampling. The latent images and depth maps of ``state`` are warped by
+    ``c`` (bilinear and nearest), the grid's lattice indices shifted.
+
+    Returns
+    -------
+    (3,) int ndarray
+        The lattice shift applied (zeros if none).
+    """
+    grid = state["grid"]
+    mean = sum(state["mdf"][k] @ grid.indices for k in LENSES) / len(LENSES)
+    shift = np.rint(mean).astype(np.int64)
+    bounds = state["bounds"]
+    inside = np.all(np.abs(grid.indices - shift) <= np.abs(bounds.indices).max(axis=0), axis=1)
+    if not shift.any() or not inside.all():
+        return np.zeros(3, np.int64)
+    pose = (shift * grid.step)[None, :]
+    for k in LENSES:
+        op = _operator(state, k, pose, np.ones(1), cache=False)
+        mx, my = op.sample_points(0)
+        state["latent"][k] = cv2.remap(
+            state["latent"][k], mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )
+        state["depth"][k] = cv2.remap(
+            state["depth"][k], mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
+        )
+        if k == "wide":
+            state["depth_wide_measured"] = cv2.remap(
+                state["depth_wide_measured"].astype(np.uint8),
+                mx,
+                my,
+                cv2.INTER_NEAREST,
+                borderMode=cv2.BORDER_REPLICATE,
+            ).astype(bool)
+    state["grid"] = PoseGrid(grid.step, grid.indices - shift)
+    return shift
 
 
 def latent_step(state, settings):

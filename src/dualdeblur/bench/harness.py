@@ -440,6 +440,8 @@ METHODS: dict[str, MethodFn] = {
     "l0-uniform": method_l0_uniform,
     "dl-bmd": pipeline_method("dl-bmd"),
     "dl-bmd-l0-start": pipeline_method("dl-bmd-l0-start", start="uniform"),
+    "dl-bmd-simplex": pipeline_method("dl-bmd-simplex", mdf_constraint="simplex"),
+    "dl-bmd-roll": pipeline_method("dl-bmd-roll", max_roll_px=None),
 }
 #: The methods ``table-s1`` runs by default (the paper's table; the others on request).
 TABLE_METHODS = ("blurred", "oracle", "homography", "dl-bmd-noprior", "l0-uniform", "dl-bmd")
