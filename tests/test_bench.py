@@ -68,7 +68,13 @@ def test_registry_has_the_papers_methods():
         "dl-bmd",
     )
     # the table's default methods first, then the ones run on request
-    assert list(METHODS) == [*TABLE_METHODS, "dl-bmd-l0-start", "dl-bmd-simplex", "dl-bmd-roll"]
+    assert list(METHODS) == [
+        *TABLE_METHODS,
+        "dl-bmd-l0-start",
+        "dl-bmd-simplex",
+        "dl-bmd-roll",
+        "dl-bmd-plain-prior",
+    ]
 
 
 def test_oracle_beats_the_blurred_input(capture):

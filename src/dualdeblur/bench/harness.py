@@ -442,6 +442,7 @@ METHODS: dict[str, MethodFn] = {
     "dl-bmd-l0-start": pipeline_method("dl-bmd-l0-start", start="uniform"),
     "dl-bmd-simplex": pipeline_method("dl-bmd-simplex", mdf_constraint="simplex"),
     "dl-bmd-roll": pipeline_method("dl-bmd-roll", max_roll_px=None),
+    "dl-bmd-plain-prior": pipeline_method("dl-bmd-plain-prior", prior="plain"),
 }
 #: The methods ``table-s1`` runs by default (the paper's table; the others on request).
 TABLE_METHODS = ("blurred", "oracle", "homography", "dl-bmd-noprior", "l0-uniform", "dl-bmd")
