@@ -16,7 +16,11 @@ Start: latent images are the shock-filtered blurred images, MDFs a delta at
 the identity pose, the COR the rig's (the optical centre unless the rig file
 gives a guess). The pose grid of the coarsest scale covers ``max_blur_px``;
 afterwards only the MDFs' support (dilated by ``support_dilation`` steps) is
-kept, within a scale and when going to the next one.
+kept, within a scale and when going to the next one. After every MDF step
+both MDFs are moved to a mean pose at the identity and the latent images
+warped to match (:func:`centre_mdfs`), so the result lines up with the input.
+The pose grid is pan/tilt only by default (``Settings.max_roll_px``; the
+paper's 3-D rotations with ``max_roll_px=None``).
 
 The steps are passed in (:class:`Steps`), so that the normal-camera baseline
 and the ablations run the same driver with other steps or settings.
@@ -42,7 +46,7 @@ from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
 from .solve.mdf import ALPHA_BASE, LAMBDA3, TIKHONOV_WEIGHT, estimate_mdf, estimate_mdf_pair
 from .solve.start import kernel_to_mdf, uniform_start
 
-__all__ = ["LENSES", "Result", "Settings", "Steps", "deblur", "exposure_overlap"]
+__all__ = ["LENSES", "Result", "Settings", "Steps", "centre_mdfs", "deblur", "exposure_overlap"]
 
 LENSES = ("narrow", "wide")
 
