@@ -366,6 +366,8 @@ def centre_mdfs(state) -> np.ndarray:
     resampling. The latent images and depth maps of ``state`` are warped by
     ``c`` (bilinear and nearest), the grid's lattice indices shifted.
 
+    Nothing moves if the shifted grid would leave the scale's pose bounds.
+
     Returns
     -------
     (3,) int ndarray
@@ -381,10 +383,8 @@ def centre_mdfs(state) -> np.ndarray:
     pose = (shift * grid.step)[None, :]
     for k in LENSES:
         op = _operator(state, k, pose, np.ones(1), cache=False)
+        state["latent"][k] = op.warp(state["latent"][k], 0)
         mx, my = op.sample_points(0)
-        state["latent"][k] = cv2.remap(
-            state["latent"][k], mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-        )
         state["depth"][k] = cv2.remap(
             state["depth"][k], mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
         )
