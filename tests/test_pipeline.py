@@ -129,3 +129,38 @@ def test_centre_mdfs_keeps_the_blur_and_moves_the_mean_pose_to_the_identity(smal
     latent = state["latent"]["narrow"].copy()
     np.testing.assert_array_equal(centre_mdfs(state), [0, 0, 0])
     np.testing.assert_array_equal(state["latent"]["narrow"], latent)
+
+
+def test_register_to_input_moves_the_latent_onto_the_blurred_image(small_rig):
+    import cv2
+
+    from dualdeblur.blur import LensBlur
+    from dualdeblur.pipeline import LENSES, register_to_input
+    from dualdeblur.poses import pose_grid
+
+    rig = small_rig
+    rng = np.random.default_rng(5)
+    img = rng.random((24, 32)).astype(np.float32)
+    img = cv2.resize(img, (64, 48), interpolation=cv2.INTER_CUBIC)
+    depth = {k: np.full(rig.lens(k).shape, 3.0, np.float32) for k in LENSES}
+    true_pose = np.array([[0.018, -0.012, 0.0]])  # ~1.4 / 1.0 px on the narrow lens
+    blurred = {
+        k: LensBlur.from_rig(rig, k, depth[k], true_pose, np.ones(1)).forward(img) for k in LENSES
+    }
+    grid = pose_grid(rig, 2.0)
+    state = {
+        "rig": rig,
+        "model": "dual-lens",
+        "grid": grid,
+        "latent": {k: img.copy() for k in LENSES},
+        "blurred_grey": blurred,
+        "depth": {k: d.copy() for k, d in depth.items()},
+    }
+    c = register_to_input(state)
+    np.testing.assert_allclose(c, true_pose[0], atol=0.003)
+    np.testing.assert_allclose(state["poses"], grid.poses - c)
+    inner = (slice(6, -6), slice(6, -6))
+    for k in LENSES:
+        before = np.abs(img - blurred[k])[inner].mean()
+        after = np.abs(state["latent"][k] - blurred[k])[inner].mean()
+        assert after < 0.35 * before, (k, before, after)

@@ -39,14 +39,24 @@ import numpy as np
 from .blur import LensBlur, WarpAdjoint
 from .camera import Rig, check_image_matches
 from .geometry import lens_cor
+from .metrics import align_translation
 from .poses import PoseGrid, carry_support, pose_grid, splat_to_grid
 from .solve.cor import estimate_cor
 from .solve.depth import DEFAULT_DEPTH_BOUNDS, estimate_depth
 from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
 from .solve.mdf import ALPHA_BASE, LAMBDA3, TIKHONOV_WEIGHT, estimate_mdf, estimate_mdf_pair
-from .solve.start import kernel_to_mdf, uniform_start
+from .solve.start import kernel_to_mdf, pan_tilt_jacobian, uniform_start
 
-__all__ = ["LENSES", "Result", "Settings", "Steps", "centre_mdfs", "deblur", "exposure_overlap"]
+__all__ = [
+    "LENSES",
+    "Result",
+    "Settings",
+    "Steps",
+    "centre_mdfs",
+    "deblur",
+    "exposure_overlap",
+    "register_to_input",
+]
 
 LENSES = ("narrow", "wide")
 
@@ -153,6 +163,13 @@ class Settings:
         A blind estimate is defined only up to a global pose; this fixes it at
         the blur's mean pose, where the blurred input itself sits, so the
         result stays registered with the input.
+    register : bool
+        After the last iteration, move the result by the pan/tilt that best
+        registers both latent images to their blurred inputs (phase
+        correlation; :func:`register_to_input`) and the poses by its inverse.
+        The mean pose (``centre``) is where the blur's mass is, not where the
+        blurred photo "sits" for the eye (a long faint tail pulls it); this puts
+        the output where a before/after comparison expects it. Ours.
     seed : int, for the pixel subsampling of the MDF step
     """
 
@@ -191,6 +208,7 @@ class Settings:
     cor_from_scale: int = 3
     start: str = "shock"
     centre: bool = True
+    register: bool = True
     seed: int = 0
 
     def __post_init__(self):
@@ -398,6 +416,54 @@ def centre_mdfs(state) -> np.ndarray:
             ).astype(bool)
     state["grid"] = PoseGrid(grid.step, grid.indices - shift)
     return shift
+
+
+def register_to_input(state) -> np.ndarray:
+    """Translate the latent images onto their blurred inputs by one common pose.
+
+    For each lens the sub-pixel translation ``d_k`` (pixels) that best
+    registers the latent image to the blurred one is the phase-correlation
+    peak (:func:`dualdeblur.metrics.align_translation`); the pan/tilt ``c``
+    solves ``J_k c = d_k`` for both lenses in the least-squares sense (``J_k``
+    the centre pixel's motion per radian, :func:`pan_tilt_jacobian`, at the
+    lens's median depth). The latent images (bicubic) and depth maps (nearest)
+    are warped by ``c`` and the pose grid's poses become ``p - c``, so that
+    ``sum_p w_p W_p L`` is unchanged to first order. A lens whose peak is not
+    trusted (beyond ``max_shift``) gives no equation.
+
+    Returns
+    -------
+    (3,) float ndarray
+        The pose ``c`` (radians; roll 0), zeros if no lens gave an equation.
+    """
+    rig = state["rig"]
+    rows, rhs = [], []
+    for k in LENSES:
+        _, shift = align_translation(_grey(state["latent"][k]), state["blurred_grey"][k])
+        if not np.any(shift):
+            continue
+        z = state["depth"][k]
+        z = z[np.isfinite(z)]
+        depth = float(np.median(z)) if z.size else math.inf
+        cor = lens_cor(rig.cor, rig.lens_baseline(k))
+        rows.append(pan_tilt_jacobian(rig.lens(k), depth=depth, cor=cor))
+        rhs.append(shift[::-1])  # (row, col) -> (x, y)
+    if not rows:
+        return np.zeros(3)
+    c2, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+    c = np.array([c2[0], c2[1], 0.0])
+    for k in LENSES:
+        op = _operator(state, k, c[None, :], np.ones(1), cache=False)
+        mx, my = op.sample_points(0)
+        img = np.ascontiguousarray(state["latent"][k], np.float32)
+        state["latent"][k] = np.clip(
+            cv2.remap(img, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE), 0, 1
+        ).reshape(img.shape)
+        state["depth"][k] = cv2.remap(
+            state["depth"][k], mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
+        )
+    state["poses"] = state["grid"].poses - c
+    return c
 
 
 def latent_step(state, settings):
@@ -626,6 +692,11 @@ def deblur(
                 + f"; {len(state['grid'])} poses, COR "
                 f"{np.round(state['rig'].cor, 3).tolist()} m"
             )
+    state["poses"] = state["grid"].poses
+    if settings.register:
+        t = time.perf_counter()
+        state["last"]["register_pose"] = register_to_input(state)
+        timings["register"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_start
     final = {n: history[-1][f"t_{n}"] for n, _ in steps.items()}
     out = {k: state["latent"][k] for k in LENSES}
@@ -638,7 +709,7 @@ def deblur(
         depth_narrow=state["depth"]["narrow"],
         depth_wide=state["depth"]["wide"],
         depth_wide_measured=state["depth_wide_measured"],
-        poses=state["grid"].poses,
+        poses=state["poses"],
         mdf_narrow=state["mdf"]["narrow"],
         mdf_wide=state["mdf"]["wide"],
         cor=state["rig"].cor.copy(),
