@@ -334,10 +334,13 @@ def test_deblur_with_the_uniform_start(tmp_path, capsys):
     out = tmp_path / "res"
     argv = ["deblur", str(cap), "-o", str(out), "--scales", "1", "--iterations", "1"]
     rc, _, err = run(
-        [*argv, "--max-blur-px", "6", "--start", "uniform", "--no-centre", "--max-roll-px", "2"],
+        [*argv, "--max-blur-px", "6", "--start", "uniform", "--no-centre", "--no-register"]
+        + ["--max-roll-px", "2"],
         capsys,
     )
     assert rc == 0, err
     result = json.loads((out / "result.json").read_text())
     assert result["settings"]["start"] == "uniform" and result["timings_s"]["start"] > 0
-    assert result["settings"]["centre"] is False and result["settings"]["max_roll_px"] == 2
+    settings = result["settings"]
+    assert settings["centre"] is False and settings["register"] is False
+    assert settings["max_roll_px"] == 2

@@ -467,6 +467,13 @@ def _add_deblur(sub):
         "(docs/mdf.md)",
     )
     p.add_argument(
+        "--no-register",
+        dest="register",
+        action="store_false",
+        help="leave the result at the MDFs' mean pose; by default it is moved at the end by "
+        "the pan/tilt that best registers it to the blurred input (docs/mdf.md)",
+    )
+    p.add_argument(
         "--cor",
         type=float,
         nargs=3,
@@ -534,6 +541,7 @@ def cmd_deblur(args) -> int:
         estimate_cor=args.estimate_cor,
         start=args.start,
         centre=args.centre,
+        register=args.register,
         max_roll_px=args.max_roll_px,
         seed=args.seed,
     )
