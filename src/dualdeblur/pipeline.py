@@ -374,6 +374,23 @@ def mdf_step(state, settings):
         state["last"]["centre_shift"] = centre_mdfs(state)
 
 
+def _warp_views(state, pose, interpolation) -> None:
+    """Warp both latent images (``interpolation``) and depth maps (nearest) by one pose."""
+    for k in LENSES:
+        op = _operator(state, k, np.asarray(pose, np.float64)[None, :], np.ones(1), cache=False)
+        mx, my = op.sample_points(0)
+
+        def remap(a, interp, mx=mx, my=my):
+            return cv2.remap(a, mx, my, interp, borderMode=cv2.BORDER_REPLICATE)
+
+        img = np.ascontiguousarray(state["latent"][k], np.float32)
+        state["latent"][k] = np.clip(remap(img, interpolation), 0, 1).reshape(img.shape)
+        state["depth"][k] = remap(state["depth"][k], cv2.INTER_NEAREST)
+        if k == "wide" and "depth_wide_measured" in state:
+            mask = state["depth_wide_measured"].astype(np.uint8)
+            state["depth_wide_measured"] = remap(mask, cv2.INTER_NEAREST).astype(bool)
+
+
 def centre_mdfs(state) -> np.ndarray:
     """Fix the global-pose ambiguity: move the MDFs' mean pose to the identity.
 
@@ -398,22 +415,7 @@ def centre_mdfs(state) -> np.ndarray:
     inside = np.all(np.abs(grid.indices - shift) <= np.abs(bounds.indices).max(axis=0), axis=1)
     if not shift.any() or not inside.all():
         return np.zeros(3, np.int64)
-    pose = (shift * grid.step)[None, :]
-    for k in LENSES:
-        op = _operator(state, k, pose, np.ones(1), cache=False)
-        state["latent"][k] = op.warp(state["latent"][k], 0)
-        mx, my = op.sample_points(0)
-        state["depth"][k] = cv2.remap(
-            state["depth"][k], mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
-        )
-        if k == "wide":
-            state["depth_wide_measured"] = cv2.remap(
-                state["depth_wide_measured"].astype(np.uint8),
-                mx,
-                my,
-                cv2.INTER_NEAREST,
-                borderMode=cv2.BORDER_REPLICATE,
-            ).astype(bool)
+    _warp_views(state, shift * grid.step, cv2.INTER_LINEAR)
     state["grid"] = PoseGrid(grid.step, grid.indices - shift)
     return shift
 
@@ -429,39 +431,27 @@ def register_to_input(state) -> np.ndarray:
     lens's median depth). The latent images (bicubic) and depth maps (nearest)
     are warped by ``c`` and the pose grid's poses become ``p - c``, so that
     ``sum_p w_p W_p L`` is unchanged to first order. A lens whose peak is not
-    trusted (beyond ``max_shift``) gives no equation.
+    trusted (beyond ``max_shift``) asks for no shift.
 
     Returns
     -------
     (3,) float ndarray
-        The pose ``c`` (radians; roll 0), zeros if no lens gave an equation.
+        The pose ``c`` (radians; roll 0).
     """
     rig = state["rig"]
     rows, rhs = [], []
     for k in LENSES:
         _, shift = align_translation(_grey(state["latent"][k]), state["blurred_grey"][k])
-        if not np.any(shift):
-            continue
         z = state["depth"][k]
         z = z[np.isfinite(z)]
         depth = float(np.median(z)) if z.size else math.inf
         cor = lens_cor(rig.cor, rig.lens_baseline(k))
         rows.append(pan_tilt_jacobian(rig.lens(k), depth=depth, cor=cor))
         rhs.append(shift[::-1])  # (row, col) -> (x, y)
-    if not rows:
-        return np.zeros(3)
     c2, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
     c = np.array([c2[0], c2[1], 0.0])
-    for k in LENSES:
-        op = _operator(state, k, c[None, :], np.ones(1), cache=False)
-        mx, my = op.sample_points(0)
-        img = np.ascontiguousarray(state["latent"][k], np.float32)
-        state["latent"][k] = np.clip(
-            cv2.remap(img, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE), 0, 1
-        ).reshape(img.shape)
-        state["depth"][k] = cv2.remap(
-            state["depth"][k], mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE
-        )
+    if c.any():
+        _warp_views(state, c, cv2.INTER_CUBIC)
     state["poses"] = state["grid"].poses - c
     return c
 
