@@ -420,6 +420,13 @@ def centre_mdfs(state) -> np.ndarray:
     return shift
 
 
+def _centre_depth_and_cor(depth_map, rig, k) -> tuple[float, np.ndarray]:
+    """Median finite depth of a lens (metres, ``inf`` if none) and its COR in its frame."""
+    z = depth_map[np.isfinite(depth_map)]
+    depth = float(np.median(z)) if z.size else math.inf
+    return depth, lens_cor(rig.cor, rig.lens_baseline(k))
+
+
 def register_to_input(state) -> np.ndarray:
     """Translate the latent images onto their blurred inputs by one common pose.
 
@@ -442,10 +449,7 @@ def register_to_input(state) -> np.ndarray:
     rows, rhs = [], []
     for k in LENSES:
         _, shift = align_translation(_grey(state["latent"][k]), state["blurred_grey"][k])
-        z = state["depth"][k]
-        z = z[np.isfinite(z)]
-        depth = float(np.median(z)) if z.size else math.inf
-        cor = lens_cor(rig.cor, rig.lens_baseline(k))
+        depth, cor = _centre_depth_and_cor(state["depth"][k], rig, k)
         rows.append(pan_tilt_jacobian(rig.lens(k), depth=depth, cor=cor))
         rhs.append(shift[::-1])  # (row, col) -> (x, y)
     c2, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
@@ -525,10 +529,7 @@ def _uniform_start(state, images, rig, grid, settings):
         lens = rig.lens(k)
         blur_k = settings.max_blur_px * lens.focal_px / rig.max_focal_px
         st = uniform_start(_grey(images[k]), blur_k)
-        z = state["depth"][k]
-        z = z[np.isfinite(z)]
-        depth = float(np.median(z)) if z.size else math.inf
-        cor = lens_cor(rig.cor, rig.lens_baseline(k))
+        depth, cor = _centre_depth_and_cor(state["depth"][k], rig, k)
         state["mdf"][k] = kernel_to_mdf(
             st.kernel, rig.scaled(st.kernel_scale).lens(k), grid, depth=depth, cor=cor
         )

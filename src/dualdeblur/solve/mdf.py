@@ -374,7 +374,7 @@ def estimate_mdf(
     x0 : (N,) optional warm start
     pixels : optional flat pixel indices (default: chosen by ``sampling``, see
         :func:`mdf_system`)
-    constraint : {"simplex", "lasso"}
+    constraint : {"simplex", "lasso", "tikhonov"}
         ``"simplex"`` (default): ``w >= 0, sum w = 1`` — an MDF is the
         fraction of the exposure spent at each pose, so it is a distribution;
         ``lam`` then has no effect (the l1 norm is 1). ``"lasso"``: the
