@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from dualdeblur.blur import LensBlur, bilinear_sample, bilinear_splat
+from dualdeblur.blur import LensBlur, bilinear_sample, bilinear_splat, remap_points
 from dualdeblur.camera import Lens, RigError
 
 
@@ -183,3 +183,73 @@ def test_warp_adjoint_approximates_the_exact_adjoint(rng):
     w = WarpAdjoint(op)
     np.testing.assert_array_equal(w.forward(g), op.forward(g))
     assert w.shape == op.shape
+
+
+def test_remap_points_matches_bilinear_sample(rng):
+    # a smooth 2-channel image (like the gradients the MDF step samples)
+    img = cv2.GaussianBlur(rng.random((48, 64, 2)).astype(np.float32), (0, 0), 2.0)
+    pts = np.stack([rng.uniform(-4, 68, (3, 5000)), rng.uniform(-4, 52, (3, 5000))], axis=-1)
+    ref = bilinear_sample(img, pts)
+    out = remap_points(img, pts)  # 15000 points: more than one row of the map layout
+    assert out.shape == ref.shape == (3, 5000, 2) and out.dtype == np.float32
+    # OpenCV quantises positions to 1/32 pixel: the error is below |grad| / 32
+    gmax = max(np.abs(np.diff(img, axis=a)).max() for a in (0, 1))
+    assert np.abs(out - ref).max() <= gmax / 32 + 1e-6
+    grey = remap_points(img[..., 0], pts[0])
+    assert grey.shape == (5000,) and np.abs(grey - ref[0, :, 0]).max() <= gmax / 32 + 1e-6
+
+
+def test_merging_neighbouring_poses_barely_changes_the_blur(rng):
+    from dualdeblur.poses import merge_poses
+
+    lens = Lens(64, 48, 80.0, name="narrow")
+    step = np.array([1 / 80, 1 / 80, 1.0])  # one pixel per pan/tilt step
+    walk = np.cumsum(rng.integers(-1, 2, (40, 2)), axis=0)  # a lattice path, ~1 px a step
+    idx = np.unique(np.concatenate([walk, walk + [1, 0]]), axis=0)
+    poses = np.column_stack([idx * step[:2], np.zeros(len(idx))])
+    mdf = rng.random(len(idx))
+    depth = rng.uniform(0.8, 2.0, lens.shape)
+    x = cv2.GaussianBlur(rng.random((48, 64)).astype(np.float32), (0, 0), 1.0)
+    exact = LensBlur(lens, depth, poses, mdf, np.array([0.0, 0.05, -0.1]))
+    mp, mw = merge_poses(poses, mdf, 2 * step)
+    merged = LensBlur(lens, depth, mp, mw, np.array([0.0, 0.05, -0.1]))
+    assert len(mw) < 0.6 * len(mdf)
+    b, bm = exact.forward(x), merged.forward(x)
+    # the change is a small fraction of what the blur does to the image
+    assert np.linalg.norm(bm - b) < 0.1 * np.linalg.norm(b - x)
+
+
+def test_map_pool_recycles_the_maps_of_a_released_operator(rng):
+    from dualdeblur.blur import MapPool
+
+    pool = MapPool()
+    lens = Lens(64, 48, 80.0)
+    depth = rng.uniform(0.5, 2.0, lens.shape)
+    poses, mdf = rng.normal(0, 0.01, (5, 3)), rng.random(5)
+    x = rng.random((48, 64)).astype(np.float32)
+    ref = LensBlur(lens, depth, poses, mdf, np.array([0.0, 0.05, -0.1])).forward(x)
+    op = LensBlur(lens, depth, poses, mdf, np.array([0.0, 0.05, -0.1]), pool=pool)
+    np.testing.assert_array_equal(op.forward(x), ref)
+    assert len(pool) == 1  # the scratch denominator, reused for every map
+    op.release()
+    assert len(pool) == 1 + 2 * 5 and op.with_mdf(mdf)._cache.keys() == {"inv_depth"}
+    # a new operator (another depth) refills the same buffers and is still right
+    depth2 = rng.uniform(0.5, 2.0, lens.shape)
+    ref2 = LensBlur(lens, depth2, poses, mdf, np.array([0.0, 0.05, -0.1])).forward(x)
+    op2 = LensBlur(lens, depth2, poses, mdf, np.array([0.0, 0.05, -0.1]), pool=pool)
+    np.testing.assert_array_equal(op2.forward(x), ref2)
+    assert len(pool) == 1
+    # released operators keep working
+    np.testing.assert_array_equal(op.forward(x), ref)
+
+
+def test_forward_strip_by_strip_equals_the_whole_image(rng, monkeypatch):
+    import dualdeblur.blur as blur_module
+
+    op = _operator(rng, spread=0.03)
+    x = rng.random((48, 64, 3)).astype(np.float32)
+    whole = op.forward(x)
+    whole_adj = op.adjoint_warp(x)
+    monkeypatch.setattr(blur_module, "_STRIP_BYTES", 20 * 64 * 16)  # 20-row strips (3 of them)
+    np.testing.assert_array_equal(op.forward(x), whole)
+    np.testing.assert_array_equal(op.adjoint_warp(x), whole_adj)

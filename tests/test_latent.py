@@ -109,6 +109,34 @@ def test_conjugate_gradient_solves_spd_system():
     assert n0 == 0
 
 
+def test_conjugate_gradient_carries_A_x_between_warm_starts():
+    rng = np.random.default_rng(6)
+    q = rng.standard_normal((20, 20))
+    a = q.T @ q + 0.5 * np.eye(20)
+    calls = []
+
+    def apply_a(v):
+        calls.append(1)
+        return a @ v
+
+    b1, b2 = rng.standard_normal(20), rng.standard_normal(20)
+    x1, _, ax1 = conjugate_gradient(
+        apply_a, b1, np.zeros(20), max_iter=3, tol=1e-9, return_Ax=True
+    )
+    np.testing.assert_allclose(ax1, a @ x1, rtol=1e-9, atol=1e-9)
+    # a second solve from x1 with the carried A x1 skips the residual's application of A
+    calls.clear()
+    x2, n2, ax2 = conjugate_gradient(
+        apply_a, b2, x1, max_iter=3, tol=1e-9, Ax0=ax1, return_Ax=True
+    )
+    assert len(calls) == n2 == 3
+    x2_ref, _ = conjugate_gradient(lambda v: a @ v, b2, x1, max_iter=3, tol=1e-9)
+    np.testing.assert_allclose(x2, x2_ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ax2, a @ x2, rtol=1e-8, atol=1e-8)
+    with pytest.raises(ValueError, match=r"Ax0 must have the shape of b \(20,\), got \(3,\)"):
+        conjugate_gradient(apply_a, b2, x1, max_iter=3, tol=1e-9, Ax0=np.ones(3))
+
+
 def test_conjugate_gradient_errors():
     with pytest.raises(ValueError, match=r"x0 must have the shape of b \(3,\), got \(4,\)"):
         conjugate_gradient(lambda v: v, np.ones(3), np.ones(4), max_iter=3, tol=1e-3)

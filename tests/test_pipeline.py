@@ -61,6 +61,7 @@ def test_exposure_overlap():
         (dict(model="pinhole"), r"model must be 'dual-lens' or 'homography'"),
         (dict(scale_factor=1.5), r"scale_factor must be in \(0, 1\)"),
         (dict(max_blur_px=0), r"max_blur_px must be > 0"),
+        (dict(latent_pose_merge=0.5), r"latent_pose_merge must be >= 1 \(lattice steps"),
     ],
 )
 def test_bad_settings(kwargs, match):

@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 
 from dualdeblur.geometry import map_pixels
-from dualdeblur.poses import PoseGrid, carry_support, grid_steps, pose_grid, splat_to_grid
+from dualdeblur.poses import (
+    PoseGrid,
+    carry_support,
+    grid_steps,
+    merge_poses,
+    pose_grid,
+    splat_to_grid,
+)
 
 
 def test_one_step_is_about_one_pixel_on_the_longer_lens(small_rig):
@@ -84,3 +91,31 @@ def test_bad_grid_inputs(small_rig):
     g = PoseGrid(np.ones(3), np.array([[1, 0, 0]]))
     with pytest.raises(ValueError, match=r"does not contain the identity"):
         g.identity_index()
+
+
+def test_merge_poses_keeps_mass_and_cell_means(small_rig, rng):
+    grid = pose_grid(small_rig, 6.0, max_roll_px=0.0)
+    w = rng.random(len(grid)) * (rng.random(len(grid)) > 0.3)
+    step = grid.step
+    # one lattice step per cell: nothing merges (zero weights dropped)
+    p1, w1 = merge_poses(grid.poses, w, step)
+    assert len(w1) == np.count_nonzero(w)
+    np.testing.assert_allclose(np.sort(w1), np.sort(w[w > 0]))
+    # 2 x 2 steps on pan/tilt: about a quarter of the poses, mass and mean pose kept
+    p2, w2 = merge_poses(grid.poses, w, 2 * step)
+    side = int(np.ptp(grid.indices[:, 0])) + 1
+    assert len(w2) <= ((side + 2) // 2) ** 2 < 0.5 * np.count_nonzero(w)
+    assert w2.sum() == pytest.approx(w.sum())
+    np.testing.assert_allclose(w2 @ p2 / w2.sum(), w @ grid.poses / w.sum(), atol=1e-12)
+    # every merged pose lies within one cell (2 steps) of each of its members
+    d = np.abs(p2[:, None, :2] - grid.poses[None, w > 0, :2]).max(axis=2)
+    assert np.all(d.min(axis=1) < 2 * step[0])
+
+
+def test_merge_poses_errors():
+    with pytest.raises(ValueError, match="need one weight per pose: 2 poses, 3 weights"):
+        merge_poses(np.zeros((2, 3)), np.ones(3), np.ones(3))
+    with pytest.raises(ValueError, match="weights must be finite and non-negative"):
+        merge_poses(np.zeros((2, 3)), np.array([1.0, -1.0]), np.ones(3))
+    with pytest.raises(ValueError, match="cell sizes must be > 0 radians"):
+        merge_poses(np.zeros((2, 3)), np.ones(2), np.array([1.0, 0.0, 1.0]))

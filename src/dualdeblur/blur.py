@@ -31,7 +31,14 @@ import numpy as np
 from .camera import Lens, check_image_matches
 from .geometry import lens_cor, map_pixels, pose_projections, unmap_pixels
 
-__all__ = ["LensBlur", "WarpAdjoint", "bilinear_sample", "bilinear_splat"]
+__all__ = [
+    "LensBlur",
+    "MapPool",
+    "WarpAdjoint",
+    "bilinear_sample",
+    "bilinear_splat",
+    "remap_points",
+]
 
 
 # --------------------------------------------------------------------------- helpers
@@ -87,6 +94,46 @@ def bilinear_sample(image: np.ndarray, points: np.ndarray) -> np.ndarray:
     return out.reshape(lead + img.shape[2:])
 
 
+def remap_points(image: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """:func:`bilinear_sample` by ``cv2.remap``: the same samples, tens of times faster.
+
+    OpenCV's bilinear interpolation quantises the sub-pixel position to 1/32
+    pixel (``INTER_TAB_SIZE``), as :meth:`LensBlur.forward` does, so the
+    samples match :func:`bilinear_sample` to within ``|grad I| / 32``;
+    the columns of the MDF step use it to be consistent with the forward
+    operator.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) ndarray
+    points : (..., 2) array_like, pixels ``(x, y)``
+
+    Returns
+    -------
+    (...,) or (..., C) float32 ndarray
+    """
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    pts = np.asarray(points)
+    lead = pts.shape[:-1]
+    n = int(np.prod(lead, dtype=np.int64))
+    # OpenCV wants maps narrower than SHRT_MAX: lay the points out in rows of `cols`
+    cols = 8192
+    rows = -(-n // cols)
+    mx = np.zeros(rows * cols, np.float32)
+    my = np.zeros(rows * cols, np.float32)
+    mx[:n] = pts[..., 0].reshape(-1)
+    my[:n] = pts[..., 1].reshape(-1)
+    out = cv2.remap(
+        img,
+        mx.reshape(rows, cols),
+        my.reshape(rows, cols),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    chans = img.shape[2:]
+    return out.reshape((rows * cols,) + chans)[:n].reshape(lead + chans)
+
+
 def bilinear_splat(values: np.ndarray, points: np.ndarray, shape) -> np.ndarray:
     """Adjoint of :func:`bilinear_sample`: splat values at points onto a grid.
 
@@ -129,6 +176,42 @@ def _check_depth(depth, lens: Lens) -> np.ndarray:
     return d
 
 
+#: Bytes of one strip of :meth:`LensBlur.forward`'s sum (a few MB: the sum's strip and
+#: the warped strip stay in the last-level cache while all poses are added).
+_STRIP_BYTES = 4 << 20
+
+
+# --------------------------------------------------------------------------- map pool
+class MapPool:
+    """Recycled ``(H, W)`` float32 buffers for warp maps.
+
+    A warp map of a 1280x720 image is 3.7 MB; an operator caches two per
+    pose, hundreds of them, and a solver builds a new operator every step.
+    Memory fresh from the system costs a page fault per page at its first
+    touch: on the 2-core benchmark machine (a Firecracker VM) filling a fresh
+    map takes ~20x as long as refilling a used one, a quarter of a latent
+    step. Operators made with the same pool take their maps from it and
+    :meth:`LensBlur.release` gives them back, so the next operator refills
+    used memory.
+    """
+
+    def __init__(self):
+        self._free: dict[tuple, list[np.ndarray]] = {}
+
+    def take(self, shape) -> np.ndarray:
+        """An uninitialised float32 array of ``shape`` (recycled if one is free)."""
+        free = self._free.get(tuple(shape))
+        return free.pop() if free else np.empty(shape, np.float32)
+
+    def give(self, *arrays: np.ndarray) -> None:
+        """Return arrays to the pool (they must not be used afterwards)."""
+        for a in arrays:
+            self._free.setdefault(a.shape, []).append(a)
+
+    def __len__(self) -> int:
+        return sum(len(v) for v in self._free.values())
+
+
 # --------------------------------------------------------------------------- operator
 @dataclass(frozen=True, eq=False)
 class LensBlur:
@@ -147,6 +230,11 @@ class LensBlur:
     cor : (3,) ndarray, metres
         Centre of rotation **in this lens's frame**, ``l_c + l_b``
         (:meth:`from_rig` computes it).
+    cache_maps : bool
+        Keep each pose's warp maps after first use (``8 * H * W`` bytes per
+        map and pose).
+    pool : MapPool, optional
+        Take the cached maps from this pool; :meth:`release` gives them back.
 
     Notes
     -----
@@ -167,6 +255,7 @@ class LensBlur:
     cor: np.ndarray = field(default_factory=lambda: np.zeros(3))
     cache_maps: bool = True
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
+    pool: MapPool | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         if not isinstance(self.lens, Lens):
@@ -204,8 +293,28 @@ class LensBlur:
     def with_mdf(self, mdf) -> LensBlur:
         """The same operator with another MDF (shares the warp-map cache)."""
         return LensBlur(
-            self.lens, self.depth, self.poses, mdf, self.cor, self.cache_maps, self._cache
+            self.lens,
+            self.depth,
+            self.poses,
+            mdf,
+            self.cor,
+            self.cache_maps,
+            self._cache,
+            self.pool,
         )
+
+    def release(self) -> None:
+        """Drop the cached warp maps, back into the pool if there is one.
+
+        The operator stays usable (it rebuilds maps as needed); arrays that
+        :meth:`sample_points` / :meth:`forward_points` returned before are
+        invalid afterwards when a pool recycles them. Operators made by
+        :meth:`with_mdf` share the cache and are released with it.
+        """
+        for key in [k for k in self._cache if k != "inv_depth"]:
+            maps = self._cache.pop(key)
+            if self.pool is not None:
+                self.pool.give(*maps)
 
     # ----------------------------------------------------------- properties
     @property
@@ -219,27 +328,42 @@ class LensBlur:
         return np.flatnonzero(self.mdf > 0)
 
     # ----------------------------------------------------------- warp maps
-    def _pose_maps(self, key, P) -> tuple[np.ndarray, np.ndarray]:
-        """Maps ``P (x, y, 1, 1/Z)`` over the image, cached under ``key``."""
+    def _pose_maps(self, key, i: int, inverse: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Maps ``P (x, y, 1, 1/Z)`` of pose ``i`` over the image, cached under ``key``."""
         if key in self._cache:
             return self._cache[key]
-        h, w = self.shape
+        P = pose_projections(self.lens.K, self.poses[i], self.cor, inverse=inverse)[0]
         P = P.astype(np.float32)
-        xs = np.arange(w, dtype=np.float32)[None, :]
-        ys = np.arange(h, dtype=np.float32)[:, None]
+        h, w = self.shape
+        xs = np.arange(w, dtype=np.float32)
+        ys = np.arange(h, dtype=np.float32)
         q = self._cache["inv_depth"]
-        den = P[2, 0] * xs + P[2, 1] * ys + P[2, 2] + P[2, 3] * q
-        mx = (P[0, 0] * xs + P[0, 1] * ys + P[0, 2] + P[0, 3] * q) / den
-        my = (P[1, 0] * xs + P[1, 1] * ys + P[1, 2] + P[1, 3] * q) / den
-        maps = (np.ascontiguousarray(mx, np.float32), np.ascontiguousarray(my, np.float32))
+        take = self.pool.take if self.pool is not None else (lambda shape: None)
+
+        def row(j) -> np.ndarray:
+            # P[j] . (x, y, 1, 1/Z): the plane part as an outer sum, then the depth term;
+            # OpenCV's in-place arithmetic: ~9x faster than numpy's here (1280x720, 2 cores)
+            out = np.add.outer(P[j, 1] * ys + P[j, 2], P[j, 0] * xs, out=take((h, w)))
+            if P[j, 3] != 0:
+                cv2.scaleAdd(q, float(P[j, 3]), out, dst=out)
+            return out
+
+        inv_den = row(2)
+        cv2.divide(1.0, inv_den, dst=inv_den)
+        mx = row(0)
+        cv2.multiply(mx, inv_den, dst=mx)
+        my = row(1)
+        cv2.multiply(my, inv_den, dst=my)
+        if self.pool is not None:
+            self.pool.give(inv_den)
+        maps = (mx, my)
         if self.cache_maps:
             self._cache[key] = maps
         return maps
 
     def sample_points(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Backward-warp maps ``s_i`` of pose ``i``: ``(map_x, map_y)``, (H, W) float32."""
-        P = pose_projections(self.lens.K, self.poses[i], self.cor, inverse=True)[0]
-        return self._pose_maps(("map", int(i)), P)
+        return self._pose_maps(("map", int(i)), i, inverse=True)
 
     def forward_points(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Forward maps of pose ``i``: where each pixel lands (Eq. 4, its own depth).
@@ -247,8 +371,7 @@ class LensBlur:
         ``(map_x, map_y)``, (H, W) float32; the (approximate) inverse of
         :meth:`sample_points`, used by :meth:`adjoint_warp`.
         """
-        P = pose_projections(self.lens.K, self.poses[i], self.cor)[0]
-        return self._pose_maps(("fmap", int(i)), P)
+        return self._pose_maps(("fmap", int(i)), i, inverse=False)
 
     def _check_image(self, image, what="image") -> np.ndarray:
         img = np.asarray(image)
@@ -271,12 +394,23 @@ class LensBlur:
         if img.ndim == 3 and img.shape[2] == 3:
             # OpenCV's remap is markedly faster on 4 interleaved channels than on 3
             work = np.concatenate([img, np.zeros(img.shape[:2] + (1,), np.float32)], axis=2)
+        h = work.shape[0]
         acc = np.zeros(work.shape, np.float32)
-        tmp = np.empty(work.shape, np.float32)
-        for i in self.active:
-            mx, my = maps_of(i)
-            cv2.remap(work, mx, my, cv2.INTER_LINEAR, dst=tmp, borderMode=border, borderValue=0)
-            cv2.scaleAdd(tmp, float(self.mdf[i]), acc, dst=acc)
+        # with cached maps, go strip by strip so that the strip of the sum and the
+        # warped strip stay in the cache over all poses (-12 % for RGB at 1280x720)
+        rows = h
+        if self.cache_maps:
+            rows = max(16, _STRIP_BYTES // (work[0].size * work.itemsize))
+        tmp = np.empty((min(rows, h),) + work.shape[1:], np.float32)
+        for a in range(0, h, rows):
+            b = min(h, a + rows)
+            part, out = acc[a:b], tmp[: b - a]
+            for i in self.active:
+                mx, my = maps_of(i)
+                cv2.remap(
+                    work, mx[a:b], my[a:b], cv2.INTER_LINEAR, dst=out, borderMode=border
+                )
+                cv2.scaleAdd(out, float(self.mdf[i]), part, dst=part)
         if work is not img:
             acc = np.ascontiguousarray(acc[..., :3])
         return acc.reshape(img.shape)
@@ -382,7 +516,7 @@ class LensBlur:
         src = unmap_pixels(
             xy, self.depth.reshape(-1)[flat_idx], self.poses, self.lens.K, self.cor
         )  # (N, M, 2)
-        samples = bilinear_sample(img, src)  # (N, M) or (N, M, C)
+        samples = remap_points(img, src)  # (N, M) or (N, M, C)
         return np.ascontiguousarray(np.moveaxis(samples, 0, -1))
 
     # ----------------------------------------------------------- PSFs

@@ -36,11 +36,11 @@ from dataclasses import asdict, dataclass, field, replace
 import cv2
 import numpy as np
 
-from .blur import LensBlur, WarpAdjoint
+from .blur import LensBlur, MapPool, WarpAdjoint
 from .camera import Rig, check_image_matches
 from .geometry import lens_cor
 from .metrics import align_translation
-from .poses import PoseGrid, carry_support, pose_grid, splat_to_grid
+from .poses import PoseGrid, carry_support, merge_poses, pose_grid, splat_to_grid
 from .solve.cor import estimate_cor
 from .solve.depth import DEFAULT_DEPTH_BOUNDS, estimate_depth
 from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
@@ -123,6 +123,13 @@ class Settings:
         coarsest scales the latent images are too poor to constrain it.
     latent_max_iter, latent_cg_iter : int
         ADMM and CG iterations of each latent step.
+    latent_pose_merge : float
+        The grey (intermediate) latent steps blur with a cheaper MDF: the
+        poses within cells of this many lattice steps per axis merge into
+        their weighted mean (:func:`dualdeblur.poses.merge_poses`); 1 = off.
+        The RGB latent steps, whose images are the result, always use the
+        MDF as estimated. Ours: 2 (about a third of the poses; docs/benchmarks.md
+        "Speed" gives its time and PSNR cost).
     mdf_max_pixels, mdf_fraction, cor_max_pixels
         Pixel budgets of the MDF and COR steps (speed).
     mdf_sampling : {"uniform", "gradient"}
@@ -200,6 +207,7 @@ class Settings:
     depth_bounds: tuple[float, float] = DEFAULT_DEPTH_BOUNDS
     latent_max_iter: int | None = 10
     latent_cg_iter: int | None = 2
+    latent_pose_merge: float = 2.0
     fast_adjoint: bool = True
     edge_prediction: bool = True
     shock_iterations: int = 5
@@ -228,6 +236,11 @@ class Settings:
             raise ValueError(f"start must be 'shock' or 'uniform', got {self.start!r}")
         if self.max_poses is not None and self.max_poses < 1:
             raise ValueError(f"max_poses must be >= 1 or None, got {self.max_poses}")
+        if not (np.isfinite(self.latent_pose_merge) and self.latent_pose_merge >= 1):
+            raise ValueError(
+                f"latent_pose_merge must be >= 1 (lattice steps; 1 = off), "
+                f"got {self.latent_pose_merge}"
+            )
         if not (np.isfinite(self.max_blur_px) and self.max_blur_px > 0):
             raise ValueError(f"max_blur_px must be > 0, got {self.max_blur_px}")
 
@@ -469,9 +482,13 @@ def latent_step(state, settings):
             x0 = _rgb_start(x0, state["blurred"][k])
         elif not rgb and x0.ndim == 3:
             x0 = _grey(x0)
-        op = _operator(state, k, state["grid"].poses, state["mdf"][k], cache=True, active=True)
-        if settings.fast_adjoint:
-            op = WarpAdjoint(op)
+        poses, mdf = state["grid"].poses, state["mdf"][k]
+        if settings.latent_pose_merge > 1:
+            poses, mdf = merge_poses(poses, mdf, settings.latent_pose_merge * state["grid"].step)
+        # the maps of one scale's operators recycle the same memory (MapPool)
+        pool = state.setdefault("map_pool", MapPool())
+        lens_op = _operator(state, k, poses, mdf, cache=True, active=True, pool=pool)
+        op = WarpAdjoint(lens_op) if settings.fast_adjoint else lens_op
         kw = {}
         if settings.latent_max_iter is not None:
             kw["max_iter"] = settings.latent_max_iter
@@ -481,6 +498,7 @@ def latent_step(state, settings):
         state["latent"][k] = np.clip(
             tv_deblur(op, blurred, tv_weight=weight, x0=x0, **kw), 0, 1
         ).astype(np.float32)
+        lens_op.release()
 
 
 @dataclass(frozen=True)
@@ -549,15 +567,17 @@ def _resplat(grid: PoseGrid, w, new_grid: PoseGrid) -> np.ndarray:
     return out / s if s > 0 else new_grid.delta()
 
 
-def _operator(state, k, poses, mdf, *, cache: bool, active: bool = False) -> LensBlur:
+def _operator(
+    state, k, poses, mdf, *, cache: bool, active: bool = False, pool: MapPool | None = None
+) -> LensBlur:
     rig = state["rig"]
     depth = state["depth"][k]
     if active:
         keep = np.asarray(mdf) > 0
         poses, mdf = poses[keep], np.asarray(mdf)[keep]
     if state["model"] == "homography":
-        return LensBlur(rig.lens(k), depth, poses, mdf, np.zeros(3), cache_maps=cache)
-    return LensBlur.from_rig(rig, k, depth, poses, mdf, cache_maps=cache)
+        return LensBlur(rig.lens(k), depth, poses, mdf, np.zeros(3), cache_maps=cache, pool=pool)
+    return LensBlur.from_rig(rig, k, depth, poses, mdf, cache_maps=cache, pool=pool)
 
 
 # ----------------------------------------------------------------------- driver
@@ -623,6 +643,7 @@ def deblur(
         rig_s = replace(rig.scaled(scale), cor=state["rig"].cor if "rig" in state else rig.cor)
         state["rig"] = rig_s
         state["scale_index"] = scale_index
+        state["map_pool"] = MapPool()  # new image size: the last scale's maps are freed
         state["blurred"] = {k: _resize(images[k], rig_s.lens(k)) for k in LENSES}
         state["blurred_grey"] = {k: _grey(state["blurred"][k]) for k in LENSES}
         bounds = pose_grid(rig, settings.max_blur_px, scale=scale, max_roll_px=roll)

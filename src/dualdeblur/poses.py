@@ -25,7 +25,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PoseGrid", "carry_support", "grid_steps", "pose_grid", "splat_to_grid"]
+__all__ = [
+    "PoseGrid",
+    "carry_support",
+    "grid_steps",
+    "merge_poses",
+    "pose_grid",
+    "splat_to_grid",
+]
 
 
 def grid_steps(rig, scale: float = 1.0) -> np.ndarray:
@@ -191,6 +198,53 @@ def splat_to_grid(poses, weights, grid: PoseGrid, *, mode: str = "linear") -> np
         ok = (pos >= 0) & (wc > 0)
         np.add.at(out, pos[ok], wc[ok])
     return out
+
+
+def merge_poses(poses, weights, cell) -> tuple[np.ndarray, np.ndarray]:
+    """Merge weighted poses that share a lattice cell into their weighted mean.
+
+    A cheaper MDF for a blur operator: an operator costs one image warp per
+    pose, and neighbouring lattice poses move the image by about a pixel
+    each. Replacing the poses of one cell by a single pose at their weighted
+    mean (with their summed weight) keeps the MDF's mass and, per cell, its
+    mean pose; the blur changes only by the spread inside a cell (for a
+    cell of 2 x 2 lattice steps, a fraction of a pixel in the PSF).
+
+    Parameters
+    ----------
+    poses : (N, 3) array_like, radians
+    weights : (N,) array_like
+        Non-negative MDF weights; zero-weight poses are dropped.
+    cell : (3,) array_like, radians
+        Cell size per rotation axis. Cells are offset by a quarter cell from
+        the origin, so that lattice points at multiples of the step never sit
+        on a cell boundary.
+
+    Returns
+    -------
+    poses : (M, 3) float64 ndarray, radians, M <= number of non-zero weights
+    weights : (M,) float64 ndarray, same total as `weights`
+    """
+    p = np.asarray(poses, dtype=np.float64).reshape(-1, 3)
+    w = np.asarray(weights, dtype=np.float64).reshape(-1)
+    if w.shape[0] != p.shape[0]:
+        raise ValueError(f"need one weight per pose: {p.shape[0]} poses, {w.shape[0]} weights")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError("weights must be finite and non-negative")
+    cell = np.asarray(cell, dtype=np.float64).reshape(3)
+    if not np.all(cell > 0):
+        raise ValueError(f"cell sizes must be > 0 radians, got {cell}")
+    keep = w > 0
+    p, w = p[keep], w[keep]
+    if p.shape[0] == 0:
+        return p, w
+    key = np.floor(p / cell + 0.25).astype(np.int64)
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.reshape(-1)
+    n = int(inv.max()) + 1
+    total = np.bincount(inv, weights=w, minlength=n)
+    mean = np.stack([np.bincount(inv, weights=w * p[:, j], minlength=n) for j in range(3)], 1)
+    return mean / total[:, None], total
 
 
 def carry_support(

@@ -189,7 +189,9 @@ def conjugate_gradient(
     *,
     max_iter: int,
     tol: float,
-) -> tuple[np.ndarray, int]:
+    Ax0: np.ndarray | None = None,
+    return_Ax: bool = False,
+) -> tuple[np.ndarray, int] | tuple[np.ndarray, int, np.ndarray]:
     """Conjugate gradients for ``A x = b`` with a symmetric positive definite ``A``.
 
     Parameters
@@ -204,19 +206,28 @@ def conjugate_gradient(
         Most iterations (applications of ``A``); 0 returns `x0`.
     tol : float
         Stop when ``||b - A x|| <= tol * ||b||``.
+    Ax0 : ndarray, shape of `b`, optional
+        ``A x0`` if the caller has it (e.g. from the previous solve with the
+        same ``A``): saves the application of ``A`` for the initial residual.
+    return_Ax : bool
+        Also return ``A x`` of the result, for the next warm start's `Ax0`.
+        It is ``b - r`` with the recurrence residual ``r``, i.e. no extra
+        application of ``A`` (exact in exact arithmetic).
 
     Returns
     -------
     x : float64 ndarray, shape of `b`
     n_iter : int
         Iterations run (0 if `x0` already met the tolerance).
+    Ax : float64 ndarray, shape of `b`
+        Only with ``return_Ax``: ``A x``.
 
     Notes
     -----
     Hestenes–Stiefel recurrences (Saad, *Iterative Methods for Sparse Linear
     Systems*, Alg. 6.18) on flattened arrays, state and inner products in
     float64. One application of ``A`` per iteration plus one for the initial
-    residual.
+    residual (none with `Ax0`).
     """
     b = np.asarray(b, dtype=np.float64)
     x = np.array(x0, dtype=np.float64, copy=True)
@@ -228,10 +239,17 @@ def conjugate_gradient(
         raise ValueError(f"tol must be > 0, got {tol}")
     bnorm = float(np.linalg.norm(b))
     if bnorm == 0.0:
-        return np.zeros_like(b), 0
-    if max_iter == 0:
-        return x, 0
-    r = b - np.asarray(apply_A(x), dtype=np.float64)
+        zero = np.zeros_like(b)
+        return (zero, 0, zero.copy()) if return_Ax else (zero, 0)
+    if Ax0 is None:
+        if max_iter == 0 and not return_Ax:
+            return x, 0
+        Ax = np.asarray(apply_A(x), dtype=np.float64)
+    else:
+        Ax = np.asarray(Ax0, dtype=np.float64)
+        if Ax.shape != b.shape:
+            raise ValueError(f"Ax0 must have the shape of b {b.shape}, got {Ax.shape}")
+    r = b - Ax
     rr = float(np.vdot(r, r))
     stop = (tol * bnorm) ** 2
     p = r.copy()
@@ -249,6 +267,8 @@ def conjugate_gradient(
         p += r
         rr = rr_new
         k += 1
+    if return_Ax:
+        return x, k, b - r
     return x, k
 
 
@@ -355,11 +375,13 @@ def tv_deblur(
     ``s <= tol * rho ||grad^T u||``, or after `max_iter` iterations. Start:
     ``L = x0``, ``z = grad x0``, ``u = 0``.
 
-    Each ADMM iteration costs up to ``cg_iter`` (+1 for the CG residual)
-    forward/adjoint pairs. The defaults (``max_iter=20, cg_iter=2,
-    rho=4*tv_weight``) were chosen on the motorcycle oracle (docs/latent.md):
-    they reach the converged PSNR (+7.9 dB) at half the cost of 5 CG
-    iterations; 10 iterations give 97 % of it. When `x0` is given, ``u``
+    Each ADMM iteration costs up to ``cg_iter`` forward/adjoint pairs: the
+    normal operator applied to ``L`` is carried from one CG solve to the next
+    (``Ax0``), so only the first solve spends one more on its residual. The
+    defaults (``max_iter=20, cg_iter=2, rho=4*tv_weight``) were chosen on
+    the motorcycle oracle (docs/latent.md): they reach the converged PSNR
+    (+7.9 dB) at half the cost of 5 CG iterations; 10 iterations give 97 %
+    of it. When `x0` is given, ``u``
     starts as the projection of ``grad x0`` onto the balls of radius
     ``lambda / rho`` (the dual of a converged solution), else at 0.
     """
@@ -412,9 +434,12 @@ def tv_deblur(
 
     z = gradient(x)
     u = _project(z, lam / rho, vectorial) if x0 is not None else np.zeros_like(z)
+    nx = None  # (M^T M + rho grad^T grad) x, carried from one CG solve to the next
     for k in range(1, int(max_iter) + 1):
         rhs = mtb + rho * gradient_adjoint(z - u)
-        x, n_cg = conjugate_gradient(normal, rhs, x, max_iter=int(cg_iter), tol=cg_tol)
+        x, n_cg, nx = conjugate_gradient(
+            normal, rhs, x, max_iter=int(cg_iter), tol=cg_tol, Ax0=nx, return_Ax=True
+        )
         gx = gradient(x)
         z_prev = z
         v = gx + u
