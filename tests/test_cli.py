@@ -258,6 +258,14 @@ def test_deblur_evaluate_round_trip(tmp_path, capsys):
     assert ev["noise_sigma_255"] > 0
     lo, hi = sorted(ev[k]["reblur_rms_255"] for k in ("narrow", "wide"))
     assert lo <= ev["reblur_rms_255"] <= hi
+    # the floor: the truth through the same operator explains most of the blur
+    assert "the truth reblurred the same way" in stdout
+    from dualdeblur.data import read_image
+
+    for k in ("narrow", "wide"):
+        sharp, blurred = read_image(cap / "truth" / f"{k}.png"), read_image(cap / f"{k}.png")
+        unblurred = 255 * float(np.sqrt(np.mean((sharp - blurred)[8:-8, 8:-8] ** 2)))
+        assert 0 < ev[k]["reblur_rms_truth_255"] < 0.5 * unblurred
 
 
 @pytest.mark.parametrize(

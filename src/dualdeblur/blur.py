@@ -407,9 +407,7 @@ class LensBlur:
             part, out = acc[a:b], tmp[: b - a]
             for i in self.active:
                 mx, my = maps_of(i)
-                cv2.remap(
-                    work, mx[a:b], my[a:b], cv2.INTER_LINEAR, dst=out, borderMode=border
-                )
+                cv2.remap(work, mx[a:b], my[a:b], cv2.INTER_LINEAR, dst=out, borderMode=border)
                 cv2.scaleAdd(out, float(self.mdf[i]), part, dst=part)
         if work is not img:
             acc = np.ascontiguousarray(acc[..., :3])

@@ -657,6 +657,10 @@ def _blurred_pair_figures(res, capture, truth_dir, masks, border) -> dict:
     The reblur residual is the deblurred image blurred with the estimated MDF,
     depth and COR against the blurred input, RMS over both views' pixels inside
     ``border`` (grey levels of 255): a consistent estimate is near the noise level.
+    The same residual of the truth (sharp views, true MDFs, depth and COR) is
+    the floor the model can reach on a simulated capture: the simulator renders
+    each pose of the continuous trajectory from the scene (occlusions
+    included), which the operator's warp of the sharp view does not.
     """
     from .blur import LensBlur
     from .camera import read_rig
@@ -673,18 +677,41 @@ def _blurred_pair_figures(res, capture, truth_dir, masks, border) -> dict:
         zt = np.load(truth_dir / f"depth_{k}.npy")
         seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
         out[k] = {"depth_rmse_blurred_pair_m": depth_rmse(z, zt, mask=seen, border=border)}
-    est_rig = rig.with_cor(res["meta"]["cor"])
-    sq, n = 0.0, 0
-    for k in ("narrow", "wide"):
-        op = LensBlur.from_rig(
-            est_rig, k, res[f"depth_{k}"], res["poses"], res[f"mdf_{k}"], cache_maps=False
+
+    def reblur_rms(cor, sharp, depth, poses, mdf, key) -> None:
+        sq, n = 0.0, 0
+        for k in ("narrow", "wide"):
+            op = LensBlur.from_rig(rig.with_cor(cor), k, depth[k], poses, mdf[k], cache_maps=False)
+            r = (op.forward(sharp[k]) - blurred[k]).astype(np.float64)
+            r = r[border : r.shape[0] - border, border : r.shape[1] - border]
+            sq += float(np.sum(r**2))
+            n += r.size
+            out[k][key] = 255.0 * float(np.sqrt(np.mean(r**2)))
+        out[key] = 255.0 * float(np.sqrt(sq / n))
+
+    lenses = ("narrow", "wide")
+    reblur_rms(
+        res["meta"]["cor"],
+        {k: res[k] for k in lenses},
+        {k: res[f"depth_{k}"] for k in lenses},
+        res["poses"],
+        {k: res[f"mdf_{k}"] for k in lenses},
+        "reblur_rms_255",
+    )
+    # the floor: the truth itself through the same operator (the simulator renders every
+    # pose of the continuous trajectory from the scene, occlusions included)
+    files = [f"{k}.png" for k in lenses] + [
+        f"{s}_{k}.npy" for s in ("depth", "mdf") for k in lenses
+    ]
+    if all((truth_dir / f).is_file() for f in files + ["poses.npy"]):
+        reblur_rms(
+            json.loads((truth_dir / "truth.json").read_text())["cor"],
+            {k: read_image(truth_dir / f"{k}.png") for k in lenses},
+            {k: np.load(truth_dir / f"depth_{k}.npy") for k in lenses},
+            np.load(truth_dir / "poses.npy"),
+            {k: np.load(truth_dir / f"mdf_{k}.npy") for k in lenses},
+            "reblur_rms_truth_255",
         )
-        r = op.forward(res[k]) - blurred[k]
-        r = r[border : r.shape[0] - border, border : r.shape[1] - border]
-        sq += float(np.sum(r.astype(np.float64) ** 2))
-        n += r.size
-        out[k]["reblur_rms_255"] = 255.0 * float(np.sqrt(np.mean(r.astype(np.float64) ** 2)))
-    out["reblur_rms_255"] = 255.0 * float(np.sqrt(sq / n))
     return out
 
 
@@ -712,10 +739,16 @@ def cmd_evaluate(args) -> int:
         pair = [f"{k} {fig[k]['depth_rmse_blurred_pair_m']:.3f}" for k in ("narrow", "wide")]
         print("depth RMSE from the blurred pair (m): " + ", ".join(pair))
         noise = fig.get("noise_sigma_255")
+        floor = fig.get("reblur_rms_truth_255")
+        notes = []
+        if floor is not None:
+            notes.append(f"the truth reblurred the same way: {floor:.2f}")
+        if noise is not None:
+            notes.append(f"the capture's noise: sigma {noise:.2f}")
         print(
             f"reblur residual (result reblurred with its MDFs, depth and COR vs the input): "
             f"RMS {fig['reblur_rms_255']:.2f} / 255"
-            + (f" (the capture's noise: sigma {noise:.2f} / 255)" if noise is not None else "")
+            + (f" ({'; '.join(notes)} / 255)" if notes else "")
         )
     if args.json is not None:
         args.json.write_text(json.dumps(fig, indent=2) + "\n")

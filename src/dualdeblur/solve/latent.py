@@ -426,13 +426,16 @@ def tv_deblur(
             "expected the same shape"
         )
 
+    # The TV variables (z, u and the gradients) are float32 like the operator's images:
+    # half the memory traffic of float64, and RGB gradient stacks small enough for the
+    # allocator to recycle (fresh memory is slow to touch). CG keeps float64.
     def normal(v: np.ndarray) -> np.ndarray:
-        mv = op.forward(v.astype(np.float32))
-        out = np.asarray(op.adjoint(mv), dtype=np.float64)
-        out += rho * gradient_adjoint(gradient(v))
+        v32 = v.astype(np.float32)
+        out = np.asarray(op.adjoint(op.forward(v32)), dtype=np.float64)
+        out += rho * gradient_adjoint(gradient(v32))
         return out
 
-    z = gradient(x)
+    z = gradient(x.astype(np.float32))
     u = _project(z, lam / rho, vectorial) if x0 is not None else np.zeros_like(z)
     nx = None  # (M^T M + rho grad^T grad) x, carried from one CG solve to the next
     for k in range(1, int(max_iter) + 1):
@@ -440,7 +443,7 @@ def tv_deblur(
         x, n_cg, nx = conjugate_gradient(
             normal, rhs, x, max_iter=int(cg_iter), tol=cg_tol, Ax0=nx, return_Ax=True
         )
-        gx = gradient(x)
+        gx = gradient(x.astype(np.float32))
         z_prev = z
         v = gx + u
         z = _shrink(v, lam / rho, vectorial)
