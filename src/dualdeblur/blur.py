@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from .camera import Lens, check_image_matches
-from .geometry import lens_cor, map_pixels, pose_projections, unmap_pixels
+from .geometry import lens_cor, map_pixels, pose_projections
 
 __all__ = [
     "LensBlur",
@@ -112,25 +112,39 @@ def remap_points(image: np.ndarray, points: np.ndarray) -> np.ndarray:
     -------
     (...,) or (..., C) float32 ndarray
     """
-    img = np.ascontiguousarray(image, dtype=np.float32)
     pts = np.asarray(points)
-    lead = pts.shape[:-1]
+    return _remap_xy(image, pts[..., 0], pts[..., 1])
+
+
+def _remap_xy(image, mx, my) -> np.ndarray:
+    """``cv2.remap`` (bilinear, replicated border) at positions ``(mx, my)`` of any shape."""
+    img = np.ascontiguousarray(image, dtype=np.float32)
+    lead = np.shape(mx)
+    chans = img.shape[2:]
+    if len(lead) == 2 and 0 < lead[1] < 32767:
+        out = cv2.remap(
+            img,
+            np.ascontiguousarray(mx, np.float32),
+            np.ascontiguousarray(my, np.float32),
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        return out.reshape(lead + chans)
     n = int(np.prod(lead, dtype=np.int64))
     # OpenCV wants maps narrower than SHRT_MAX: lay the points out in rows of `cols`
     cols = 8192
     rows = -(-n // cols)
-    mx = np.zeros(rows * cols, np.float32)
-    my = np.zeros(rows * cols, np.float32)
-    mx[:n] = pts[..., 0].reshape(-1)
-    my[:n] = pts[..., 1].reshape(-1)
+    fx = np.zeros(rows * cols, np.float32)
+    fy = np.zeros(rows * cols, np.float32)
+    fx[:n] = np.reshape(mx, -1)
+    fy[:n] = np.reshape(my, -1)
     out = cv2.remap(
         img,
-        mx.reshape(rows, cols),
-        my.reshape(rows, cols),
+        fx.reshape(rows, cols),
+        fy.reshape(rows, cols),
         cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_REPLICATE,
     )
-    chans = img.shape[2:]
     return out.reshape((rows * cols,) + chans)[:n].reshape(lead + chans)
 
 
@@ -510,11 +524,18 @@ class LensBlur:
                     raise ValueError(f"flat pixel indices must be in [0, {h * w})")
             else:
                 raise ValueError(f"pixels must be (M, 2) or (M,), got shape {pix.shape}")
-        xy = np.stack([flat_idx % w, flat_idx // w], axis=1).astype(np.float64)
-        src = unmap_pixels(
-            xy, self.depth.reshape(-1)[flat_idx], self.poses, self.lens.K, self.cor
-        )  # (N, M, 2)
-        samples = remap_points(img, src)  # (N, M) or (N, M, C)
+        # the backward maps s_p at the pixels (unmap_pixels), in float32 like the
+        # operator's own maps: one (3N, 4) x (4, M) product for all poses
+        m, n = flat_idx.shape[0], self.poses.shape[0]
+        hom = np.empty((4, m), np.float32)
+        hom[0] = flat_idx % w
+        hom[1] = flat_idx // w
+        hom[2] = 1.0
+        hom[3] = self._cache["inv_depth"].reshape(-1)[flat_idx]
+        P = pose_projections(self.lens.K, self.poses, self.cor, inverse=True)
+        y = (P.astype(np.float32).reshape(3 * n, 4) @ hom).reshape(n, 3, m)
+        inv_den = np.reciprocal(y[:, 2])
+        samples = _remap_xy(img, y[:, 0] * inv_den, y[:, 1] * inv_den)  # (N, M[, C])
         return np.ascontiguousarray(np.moveaxis(samples, 0, -1))
 
     # ----------------------------------------------------------- PSFs
