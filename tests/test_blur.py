@@ -192,11 +192,13 @@ def test_remap_points_matches_bilinear_sample(rng):
     ref = bilinear_sample(img, pts)
     out = remap_points(img, pts)  # 15000 points: more than one row of the map layout
     assert out.shape == ref.shape == (3, 5000, 2) and out.dtype == np.float32
-    # OpenCV quantises positions to 1/32 pixel: the error is below |grad| / 32
-    gmax = max(np.abs(np.diff(img, axis=a)).max() for a in (0, 1))
-    assert np.abs(out - ref).max() <= gmax / 32 + 1e-6
+    # float weights (OpenCV's 2-channel path would quantise positions to 1/32 pixel)
+    np.testing.assert_allclose(out, ref, atol=2e-5)
     grey = remap_points(img[..., 0], pts[0])
-    assert grey.shape == (5000,) and np.abs(grey - ref[0, :, 0]).max() <= gmax / 32 + 1e-6
+    assert grey.shape == (5000,)
+    np.testing.assert_allclose(grey, ref[0, :, 0], atol=2e-5)
+    rgb = rng.random((48, 64, 3)).astype(np.float32)  # not smooth: any quantisation shows
+    np.testing.assert_allclose(remap_points(rgb, pts), bilinear_sample(rgb, pts), atol=2e-5)
 
 
 def test_merging_neighbouring_poses_barely_changes_the_blur(rng):

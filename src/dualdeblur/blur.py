@@ -97,11 +97,10 @@ def bilinear_sample(image: np.ndarray, points: np.ndarray) -> np.ndarray:
 def remap_points(image: np.ndarray, points: np.ndarray) -> np.ndarray:
     """:func:`bilinear_sample` by ``cv2.remap``: the same samples, tens of times faster.
 
-    OpenCV's bilinear interpolation quantises the sub-pixel position to 1/32
-    pixel (``INTER_TAB_SIZE``), as :meth:`LensBlur.forward` does, so the
-    samples match :func:`bilinear_sample` to within ``|grad I| / 32``;
-    the columns of the MDF step use it to be consistent with the forward
-    operator.
+    OpenCV's float-map bilinear remap interpolates 1-, 3- and 4-channel
+    float32 images with float weights (it matches :func:`bilinear_sample` to
+    ~5e-6 for images in [0, 1]) but 2-channel ones with fixed-point weights
+    (1/32 pixel); those are remapped one channel at a time here.
 
     Parameters
     ----------
@@ -119,6 +118,10 @@ def remap_points(image: np.ndarray, points: np.ndarray) -> np.ndarray:
 def _remap_xy(image, mx, my) -> np.ndarray:
     """``cv2.remap`` (bilinear, replicated border) at positions ``(mx, my)`` of any shape."""
     img = np.ascontiguousarray(image, dtype=np.float32)
+    if img.ndim == 3 and img.shape[2] == 2:
+        # OpenCV interpolates 2-channel images with fixed-point weights (1/32 pixel);
+        # 1, 3 and 4 channels with float weights: remap the two channels one by one
+        return np.stack([_remap_xy(img[..., c], mx, my) for c in range(2)], axis=-1)
     lead = np.shape(mx)
     chans = img.shape[2:]
     if len(lead) == 2 and 0 < lead[1] < 32767:
