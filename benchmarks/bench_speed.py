@@ -9,7 +9,9 @@ capture, then times ``dualdeblur.deblur`` with the default settings (or
 ``--settings``). Prints, per run and as the median over ``--repeat`` runs, the
 wall time, the peak resident memory, the time of every stage summed over all
 scales (COR, depth, MDF, latent; supplement S2f reports these for its MATLAB
-code) and of the final scale's last iteration. The deblurring's progress
+code) and of the final scale's last iteration, and a host check before and
+after each run (:func:`host_check_ms`: the machine is shared, and its pace
+varies by a third). The deblurring's progress
 lines go to stderr as it runs.
 
 Usage::
@@ -30,12 +32,38 @@ import sys
 STAGES = ("start", "depth", "cor", "mdf", "latent", "total")
 
 
+def host_check_ms() -> float:
+    """Median time (ms) of one ``cv2.remap`` of a 1280x720 grey image: the host's pace.
+
+    This machine is shared: the same code runs 20-40 % slower when the host is
+    busy. About 1.2 ms on a quiet host; divide a run's time by it to compare runs.
+    """
+    import time
+
+    import cv2
+    import numpy as np
+
+    h, w = 720, 1280
+    img = np.random.default_rng(0).random((h, w), np.float32)
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    mx, my = xs + 3.3 + 1e-3 * ys, ys - 2.7 + 5e-4 * xs
+    out = np.empty_like(img)
+    times = []
+    for _ in range(41):
+        t = time.perf_counter()
+        cv2.remap(img, mx, my, cv2.INTER_LINEAR, dst=out, borderMode=cv2.BORDER_REPLICATE)
+        times.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(times[1:])
+
+
 def child(size, blur_px, settings_json) -> dict:
     import time
     from dataclasses import replace
 
     import cv2
     import numpy as np
+
+    check_before = host_check_ms()
 
     from dualdeblur.bench.harness import make_capture
     from dualdeblur.data import load_scene
@@ -88,6 +116,7 @@ def child(size, blur_px, settings_json) -> dict:
         "stages_s": {k: float(v) for k, v in res.timings.items()},
         "final_iteration_s": {k: float(v) for k, v in res.final_timings.items()},
         "n_poses": int(len(res.poses)),
+        "host_check_ms": [check_before, host_check_ms()],
     }
 
 
@@ -129,7 +158,8 @@ def main(argv=None):
         stages = ", ".join(f"{k} {v:.1f}" for k, v in run["stages_s"].items())
         print(
             f"run {i + 1}/{args.repeat}: {run['wall_s']:.1f} s, peak {run['peak_rss_mb']:.0f} MB;"
-            f" stages (s, all scales): {stages}",
+            f" stages (s, all scales): {stages}; host check (one 1280x720 remap, before/after)"
+            f" {run['host_check_ms'][0]:.2f}/{run['host_check_ms'][1]:.2f} ms",
             flush=True,
         )
     med = {

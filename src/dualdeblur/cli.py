@@ -404,7 +404,7 @@ def _add_deblur(sub):
             "(narrow.png, wide.png, rig.toml) or --narrow/--wide/--rig, and writes OUT: "
             "narrow.png, wide.png (the input's bit depth), depth_*.npy (metres) and previews, "
             "mdf_*.npy, poses.npy, result.json (COR, settings, per-stage timings) and report.png. "
-            "Status: on simulated equal-exposure captures it gains +3.4 dB on average over the "
+            "Status: on simulated equal-exposure captures it gains +3.6 dB on average over the "
             "blurred input after alignment (a blind result is defined up to a global pose), "
             "-0.7 dB without it, and little on unequal exposure windows "
             "(see docs/benchmarks.md)."
