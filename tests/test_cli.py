@@ -308,6 +308,16 @@ def test_deblur_and_evaluate_errors(tmp_path, capsys, argv, match):
     assert sorted(p.name for p in tmp_path.rglob("*")) == before
 
 
+def test_deblur_rejects_a_bad_setting_before_writing(tmp_path, capsys):
+    cap = tmp_path / "cap"
+    assert main(["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(cap)]) == 0
+    out = tmp_path / "res"
+    rc, _, err = run(["deblur", str(cap), "-o", str(out), "--latent-pose-merge", "0.5"], capsys)
+    assert rc == 2
+    assert "latent_pose_merge must be >= 1 (lattice steps; 1 = off), got 0.5" in err
+    assert not out.exists()
+
+
 def test_deblur_with_a_fixed_cor(tmp_path, capsys):
     cap = tmp_path / "cap"
     assert main(["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(cap)]) == 0
@@ -343,7 +353,7 @@ def test_deblur_with_the_uniform_start(tmp_path, capsys):
     argv = ["deblur", str(cap), "-o", str(out), "--scales", "1", "--iterations", "1"]
     rc, _, err = run(
         [*argv, "--max-blur-px", "6", "--start", "uniform", "--no-centre", "--no-register"]
-        + ["--max-roll-px", "2"],
+        + ["--max-roll-px", "2", "--latent-pose-merge", "1"],
         capsys,
     )
     assert rc == 0, err
@@ -351,4 +361,4 @@ def test_deblur_with_the_uniform_start(tmp_path, capsys):
     assert result["settings"]["start"] == "uniform" and result["timings_s"]["start"] > 0
     settings = result["settings"]
     assert settings["centre"] is False and settings["register"] is False
-    assert settings["max_roll_px"] == 2
+    assert settings["max_roll_px"] == 2 and settings["latent_pose_merge"] == 1

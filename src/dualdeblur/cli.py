@@ -459,6 +459,15 @@ def _add_deblur(sub):
         "(docs/mdf.md)",
     )
     p.add_argument(
+        "--latent-pose-merge",
+        type=float,
+        default=2.0,
+        metavar="STEPS",
+        help="the latent steps blur with the MDF's poses merged in cells of this many "
+        "pose-grid steps (about a third of the poses at 2); 1: the MDF's own poses, "
+        "about 1.6x slower and ~0.1 dB better on average (docs/benchmarks.md, Speed)",
+    )
+    p.add_argument(
         "--no-centre",
         dest="centre",
         action="store_false",
@@ -543,6 +552,7 @@ def cmd_deblur(args) -> int:
         centre=args.centre,
         register=args.register,
         max_roll_px=args.max_roll_px,
+        latent_pose_merge=args.latent_pose_merge,
         seed=args.seed,
     )
     _log(
