@@ -1,0 +1,84 @@
+"""DL-BMD with Settings overrides on the equal-window grid of Table S1: mean gains.
+
+    python benchmarks/settings_grid.py [--seed 2 3] [--settings JSON ...] [--size 192x128]
+
+Runs the pipeline (blind: the COR starts at the optical centre, as in
+``dualdeblur bench table-s1``) once per ``--settings`` JSON object (``{}`` =
+the defaults) on 3 configurations (narrow-narrow, narrow-wide, wide-wide) x
+the 3 bundled scenes x ``--seed`` seeds, and prints for each the mean gain
+over the blurred input (dB, both lenses) per configuration, plain and
+aligned, and the narrow depth RMSE (median, max). For choosing a setting on
+seeds that are *not* the acceptance's (0, 1): e.g. ::
+
+    python benchmarks/settings_grid.py --seed 2 3 --settings '{}' '{"alpha_base": 3}'
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from dualdeblur.bench.harness import (
+    bench_settings,
+    blur_for_size,
+    make_capture,
+    pipeline_method,
+    run_methods,
+    score,
+)
+from dualdeblur.data import SCENES, load_scene
+
+CONFIGS = ("narrow-narrow", "narrow-wide", "wide-wide")
+
+
+def parse_size(text):
+    w, h = (int(v) for v in text.lower().split("x"))
+    return w, h
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, nargs="+", default=[2, 3], help="capture seeds")
+    ap.add_argument("--settings", nargs="+", default=["{}"], help="JSON Settings overrides")
+    ap.add_argument("--size", type=parse_size, default=(192, 128), help="WxH of both views")
+    args = ap.parse_args(argv)
+    variants = [json.loads(s) for s in args.settings]
+    blur = blur_for_size(args.size)
+    gains = [{} for _ in variants]
+    depth = [[] for _ in variants]
+    t0 = time.perf_counter()
+    for scene_name in SCENES:
+        scene = load_scene(scene_name)
+        for config in CONFIGS:
+            for seed in args.seed:
+                cap = make_capture(scene, config=config, seed=seed, size=args.size)
+                base = bench_settings(blur, seed=seed)
+                ref = score(cap, run_methods(cap, ["blurred"], settings=base)["blurred"])
+                for i, over in enumerate(variants):
+                    fn = pipeline_method("dl-bmd", **over)
+                    sc = score(cap, run_methods(cap, {"v": fn}, settings=base)["v"])
+                    for lens in ("narrow", "wide"):
+                        for m in ("psnr", "psnr_aligned"):
+                            g = sc[(lens, m)] - ref[(lens, m)]
+                            gains[i].setdefault((config, m), []).append(g)
+                            gains[i].setdefault(("all", m), []).append(g)
+                    depth[i].append(sc[("narrow", "depth_rmse")])
+                print(
+                    f"  {scene_name} {config} seed {seed} done ({time.perf_counter() - t0:.0f} s)",
+                    flush=True,
+                )
+    cols = [*CONFIGS, "all"]
+    print("settings | " + " | ".join(f"{c} plain / aligned" for c in cols) + " | depth med / max")
+    for over, g, d in zip(variants, gains, depth, strict=True):
+        mean = {k: float(np.mean(v)) for k, v in g.items()}
+        cells = [f"{mean[(c, 'psnr')]:+.2f} / {mean[(c, 'psnr_aligned')]:+.2f}" for c in cols]
+        tail = f" | {np.median(d):.2f} / {max(d):.2f}"
+        print(f"{json.dumps(over)} | " + " | ".join(cells) + tail)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
