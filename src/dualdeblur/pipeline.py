@@ -124,12 +124,12 @@ class Settings:
     latent_max_iter, latent_cg_iter : int
         ADMM and CG iterations of each latent step.
     latent_pose_merge : float
-        The grey (intermediate) latent steps blur with a cheaper MDF: the
-        poses within cells of this many lattice steps per axis merge into
-        their weighted mean (:func:`dualdeblur.poses.merge_poses`); 1 = off.
-        The RGB latent steps, whose images are the result, always use the
-        MDF as estimated. Ours: 2 (about a third of the poses; docs/benchmarks.md
-        "Speed" gives its time and PSNR cost).
+        The latent steps (grey and RGB) blur with a cheaper MDF: the poses
+        within cells of this many lattice steps per axis merge into their
+        weighted mean (:func:`dualdeblur.poses.merge_poses`); 1 = off, the
+        MDF's own poses. The MDF, depth and COR steps always use the MDF as
+        estimated. Ours: 2 (about a third of the poses, 0.55x the time of a
+        capture for ~0.1 dB; docs/benchmarks.md "Speed").
     mdf_max_pixels, mdf_fraction, cor_max_pixels
         Pixel budgets of the MDF and COR steps (speed).
     mdf_sampling : {"uniform", "gradient"}
