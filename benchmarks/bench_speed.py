@@ -29,6 +29,8 @@ import statistics
 import subprocess
 import sys
 
+from dualdeblur.bench.cli import parse_size
+
 STAGES = ("start", "depth", "cor", "mdf", "latent", "total")
 
 
@@ -118,11 +120,6 @@ def child(size, blur_px, settings_json) -> dict:
         "n_poses": int(len(res.poses)),
         "host_check_ms": [check_before, host_check_ms()],
     }
-
-
-def parse_size(text):
-    w, h = (int(v) for v in text.lower().split("x"))
-    return w, h
 
 
 def main(argv=None):

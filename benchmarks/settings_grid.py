@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from dualdeblur.bench.cli import parse_size
 from dualdeblur.bench.harness import (
     bench_settings,
     blur_for_size,
@@ -32,11 +33,6 @@ from dualdeblur.bench.harness import (
 from dualdeblur.data import SCENES, load_scene
 
 CONFIGS = ("narrow-narrow", "narrow-wide", "wide-wide")
-
-
-def parse_size(text):
-    w, h = (int(v) for v in text.lower().split("x"))
-    return w, h
 
 
 def main(argv=None):

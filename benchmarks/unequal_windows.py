@@ -18,6 +18,7 @@ import argparse
 
 import numpy as np
 
+from dualdeblur.bench.cli import parse_size
 from dualdeblur.bench.harness import make_capture, pair_depth
 from dualdeblur.blur import LensBlur
 from dualdeblur.data import SCENES, load_scene
@@ -35,11 +36,6 @@ def _moved_wide(cap, pose) -> np.ndarray:
     far = np.full(cap.rig.wide.shape, np.inf, np.float32)
     op = LensBlur(cap.rig.wide, far, np.asarray(pose, np.float64)[None, :], np.ones(1))
     return np.clip(op.forward(cap.wide), 0, 1)
-
-
-def parse_size(text):
-    w, h = (int(v) for v in text.lower().split("x"))
-    return w, h
 
 
 def main(argv=None):

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from .camera import Lens, check_image_matches
-from .geometry import lens_cor, map_pixels, pose_projections
+from .geometry import lens_cor, map_pixels, pose_projections, unmap_pixels
 
 __all__ = [
     "LensBlur",
@@ -206,7 +206,7 @@ class MapPool:
     pose, hundreds of them, and a solver builds a new operator every step.
     Memory fresh from the system costs a page fault per page at its first
     touch: on the 2-core benchmark machine (a Firecracker VM) filling a fresh
-    map takes ~20x as long as refilling a used one, a quarter of a latent
+    map takes ~10x as long as refilling a used one, a quarter of a latent
     step. Operators made with the same pool take their maps from it and
     :meth:`LensBlur.release` gives them back, so the next operator refills
     used memory.
@@ -359,7 +359,7 @@ class LensBlur:
 
         def row(j) -> np.ndarray:
             # P[j] . (x, y, 1, 1/Z): the plane part as an outer sum, then the depth term;
-            # OpenCV's in-place arithmetic: ~9x faster than numpy's here (1280x720, 2 cores)
+            # OpenCV's in-place arithmetic: ~7x faster than numpy's (bench_operator_parts.py)
             out = np.add.outer(P[j, 1] * ys + P[j, 2], P[j, 0] * xs, out=take((h, w)))
             if P[j, 3] != 0:
                 cv2.scaleAdd(q, float(P[j, 3]), out, dst=out)
@@ -414,7 +414,7 @@ class LensBlur:
         h = work.shape[0]
         acc = np.zeros(work.shape, np.float32)
         # with cached maps, go strip by strip so that the strip of the sum and the
-        # warped strip stay in the cache over all poses (-12 % for RGB at 1280x720)
+        # warped strip stay in the cache over all poses (bench_operator_parts.py)
         rows = h
         if self.cache_maps:
             rows = max(16, _STRIP_BYTES // (work[0].size * work.itemsize))
@@ -527,18 +527,11 @@ class LensBlur:
                     raise ValueError(f"flat pixel indices must be in [0, {h * w})")
             else:
                 raise ValueError(f"pixels must be (M, 2) or (M,), got shape {pix.shape}")
-        # the backward maps s_p at the pixels (unmap_pixels), in float32 like the
-        # operator's own maps: one (3N, 4) x (4, M) product for all poses
-        m, n = flat_idx.shape[0], self.poses.shape[0]
-        hom = np.empty((4, m), np.float32)
-        hom[0] = flat_idx % w
-        hom[1] = flat_idx // w
-        hom[2] = 1.0
-        hom[3] = self._cache["inv_depth"].reshape(-1)[flat_idx]
-        P = pose_projections(self.lens.K, self.poses, self.cor, inverse=True)
-        y = (P.astype(np.float32).reshape(3 * n, 4) @ hom).reshape(n, 3, m)
-        inv_den = np.reciprocal(y[:, 2])
-        samples = _remap_xy(img, y[:, 0] * inv_den, y[:, 1] * inv_den)  # (N, M[, C])
+        # the backward maps s_p at the pixels, in float32 like the operator's own maps
+        xy = np.stack([flat_idx % w, flat_idx // w], axis=1)
+        depth = self.depth.reshape(-1)[flat_idx]
+        src = unmap_pixels(xy, depth, self.poses, self.lens.K, self.cor, dtype=np.float32)
+        samples = _remap_xy(img, src[..., 0], src[..., 1])  # (N, M) or (N, M, C)
         return np.ascontiguousarray(np.moveaxis(samples, 0, -1))
 
     # ----------------------------------------------------------- PSFs

@@ -118,7 +118,7 @@ def pose_projections(K, poses, cor=None, *, inverse=False) -> np.ndarray:
     return P
 
 
-def project_points(P, pixels, inv_depth) -> np.ndarray:
+def project_points(P, pixels, inv_depth, *, dtype=np.float64) -> np.ndarray:
     """Apply projective 3x4 matrices to pixels with inverse depth.
 
     Parameters
@@ -126,14 +126,17 @@ def project_points(P, pixels, inv_depth) -> np.ndarray:
     P : (N, 3, 4) array_like
     pixels : (M, 2) array_like, pixels ``(x, y)``
     inv_depth : (M,) array_like, 1/metres (0 at infinity)
+    dtype : numpy float dtype
+        Precision of the product (float32: half the memory, ~1e-4 px at
+        1280 px; what the blur operator's own maps use).
 
     Returns
     -------
-    (N, M, 2) float64 ndarray of mapped pixels.
+    (N, M, 2) ndarray of `dtype`: the mapped pixels.
     """
-    P = np.asarray(P, dtype=np.float64)
-    x = np.asarray(pixels, dtype=np.float64)
-    q = np.asarray(inv_depth, dtype=np.float64).reshape(-1)
+    P = np.asarray(P, dtype=dtype)
+    x = np.asarray(pixels, dtype=dtype)
+    q = np.asarray(inv_depth, dtype=dtype).reshape(-1)
     if x.ndim != 2 or x.shape[1] != 2:
         raise ValueError(f"pixels must be (M, 2) (x, y) pairs, got shape {x.shape}")
     if q.shape[0] != x.shape[0]:
@@ -174,7 +177,7 @@ def map_pixels(pixels, depth, poses, K, cor=None) -> np.ndarray:
     return project_points(pose_projections(K, poses, cor), x, _inv_depth(depth, len(x)))
 
 
-def unmap_pixels(pixels, depth_at_target, poses, K, cor=None) -> np.ndarray:
+def unmap_pixels(pixels, depth_at_target, poses, K, cor=None, *, dtype=np.float64) -> np.ndarray:
     """Inverse of Eq. 4: the source pixel that lands on ``x'`` at each pose.
 
     The exact inverse of ``X' = R (X - c) + c`` is ``X = R^T (X' - c) + c``;
@@ -190,14 +193,16 @@ def unmap_pixels(pixels, depth_at_target, poses, K, cor=None) -> np.ndarray:
     poses : (N, 3) array_like, radians
     K : (3, 3) array_like
     cor : (3,) array_like, metres, optional
+    dtype : numpy float dtype
+        Precision of the projection (:func:`project_points`).
 
     Returns
     -------
-    (N, M, 2) float64 ndarray of source pixels.
+    (N, M, 2) ndarray of `dtype`: the source pixels.
     """
     x = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
     P = pose_projections(K, poses, cor, inverse=True)
-    return project_points(P, x, _inv_depth(depth_at_target, len(x)))
+    return project_points(P, x, _inv_depth(depth_at_target, len(x)), dtype=dtype)
 
 
 def pixel_grid(height: int, width: int) -> np.ndarray:
