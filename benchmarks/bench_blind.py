@@ -7,7 +7,10 @@ sharp truth (8 px border), also after the best translation (``aligned_*``),
 the *MDF quality* of each final MDF (the true sharp image reblurred with the
 estimated MDF on the true depth and COR, PSNR against the blurred input: the
 truth MDF scores about 41 dB on the motorcycle capture, a delta at the
-identity scores the blurred PSNR), the final COR and the wall time.
+identity scores the blurred PSNR), the *reblur residual* of each view (the
+result blurred with its own MDF, depth and COR against the input, RMS in grey
+levels of 255, 8 px border; ``dualdeblur evaluate``'s figure per view), the
+final COR and the wall time.
 ``--trace`` also prints, after every MDF step, that MDF quality at the current
 scale and the PSNR of the grey latent images (both against the truth
 downscaled to that scale). ``--true-cor`` starts (and, without the COR step,
@@ -120,6 +123,17 @@ def main(argv=None):
                 BORDER,
             ),
             2,
+        )
+        own = LensBlur.from_rig(
+            start.with_cor(res.cor),
+            k,
+            getattr(res, "depth_" + k),
+            res.poses,
+            getattr(res, "mdf_" + k),
+        )
+        r = (own.forward(getattr(res, k)) - getattr(cap, k))[BORDER:-BORDER, BORDER:-BORDER]
+        out[f"reblur_rms_{k}"] = round(
+            255.0 * float(np.sqrt(np.mean(r.astype(np.float64) ** 2))), 2
         )
     out["cor"] = np.round(res.cor, 3).tolist()
     out["cor_truth"] = np.round(truth.cor, 3).tolist()

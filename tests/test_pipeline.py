@@ -45,6 +45,16 @@ def test_same_seed_same_result():
     np.testing.assert_array_equal(a.mdf_wide, b.mdf_wide)
 
 
+def test_final_pose_step_refines_the_finest_lattice():
+    cap = _capture()
+    f = cap.rig.narrow.focal_px  # the longer lens: one lattice step is 1/f radians
+    for step in (1.0, 0.5):
+        s = Settings(n_scales=2, iterations=1, max_blur_px=6, final_pose_step=step, register=False)
+        px = deblur(cap.narrow, cap.wide, cap.rig, settings=s).poses[:, :2] * f / step
+        np.testing.assert_allclose(px, np.rint(px), atol=1e-6)  # on the lattice of that step
+    assert np.abs(px / 2 - np.rint(px / 2)).max() > 0.4  # 0.5: not all on the 1-px lattice
+
+
 def test_exposure_overlap():
     cap = _capture()
     assert exposure_overlap(cap.rig) == pytest.approx(1.0)
@@ -62,6 +72,7 @@ def test_exposure_overlap():
         (dict(scale_factor=1.5), r"scale_factor must be in \(0, 1\)"),
         (dict(max_blur_px=0), r"max_blur_px must be > 0"),
         (dict(latent_pose_merge=0.5), r"latent_pose_merge must be >= 1 \(lattice steps"),
+        (dict(final_pose_step=2.0), r"final_pose_step must be in \(0, 1\] \(lattice steps\)"),
     ],
 )
 def test_bad_settings(kwargs, match):

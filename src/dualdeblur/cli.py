@@ -668,9 +668,10 @@ def _blurred_pair_figures(res, capture, truth_dir, masks, border) -> dict:
     depth and COR against the blurred input, RMS over both views' pixels inside
     ``border`` (grey levels of 255): a consistent estimate is near the noise level.
     The same residual of the truth (sharp views, true MDFs, depth and COR) is
-    the floor the model can reach on a simulated capture: the simulator renders
-    each pose of the continuous trajectory from the scene (occlusions
-    included), which the operator's warp of the sharp view does not.
+    the floor a lattice MDF can reach on a simulated capture: the simulator
+    blurs with the continuous trajectory's poses, and a blend of the warps at
+    neighbouring lattice poses is not the warp between them (bilinear
+    interpolation smooths; ``benchmarks/reblur_floor.py``).
     """
     from .blur import LensBlur
     from .camera import read_rig
@@ -708,8 +709,8 @@ def _blurred_pair_figures(res, capture, truth_dir, masks, border) -> dict:
         {k: res[f"mdf_{k}"] for k in lenses},
         "reblur_rms_255",
     )
-    # the floor: the truth itself through the same operator (the simulator renders every
-    # pose of the continuous trajectory from the scene, occlusions included)
+    # the floor: the truth itself through the same operator, its MDF on the pose lattice
+    # (the simulator blurs with the continuous trajectory: benchmarks/reblur_floor.py)
     files = [f"{k}.png" for k in lenses] + [
         f"{s}_{k}.npy" for s in ("depth", "mdf") for k in lenses
     ]

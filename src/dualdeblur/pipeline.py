@@ -130,6 +130,12 @@ class Settings:
         MDF's own poses. The MDF, depth and COR steps always use the MDF as
         estimated. Ours: 2 (about a third of the poses, 0.55x the time of a
         capture for ~0.1 dB; docs/benchmarks.md "Speed").
+    final_pose_step : float
+        Pose-grid step of the finest scale, in lattice steps (one pixel of
+        motion on the longer lens, :func:`dualdeblur.poses.grid_steps`); 1 =
+        the paper's lattice. A finer lattice (e.g. 0.5) lowers the floor of
+        the reblur residual (``benchmarks/reblur_floor.py``) but, measured,
+        loses aligned PSNR (more unknowns, the same data; docs/benchmarks.md).
     mdf_max_pixels, mdf_fraction, cor_max_pixels
         Pixel budgets of the MDF and COR steps (speed).
     mdf_sampling : {"uniform", "gradient"}
@@ -208,6 +214,7 @@ class Settings:
     latent_max_iter: int | None = 10
     latent_cg_iter: int | None = 2
     latent_pose_merge: float = 2.0
+    final_pose_step: float = 1.0
     fast_adjoint: bool = True
     edge_prediction: bool = True
     shock_iterations: int = 5
@@ -240,6 +247,10 @@ class Settings:
             raise ValueError(
                 f"latent_pose_merge must be >= 1 (lattice steps; 1 = off), "
                 f"got {self.latent_pose_merge}"
+            )
+        if not (np.isfinite(self.final_pose_step) and 0 < self.final_pose_step <= 1):
+            raise ValueError(
+                f"final_pose_step must be in (0, 1] (lattice steps), got {self.final_pose_step}"
             )
         if not (np.isfinite(self.max_blur_px) and self.max_blur_px > 0):
             raise ValueError(f"max_blur_px must be > 0, got {self.max_blur_px}")
@@ -646,7 +657,10 @@ def deblur(
         state["map_pool"] = MapPool()  # new image size: the last scale's maps are freed
         state["blurred"] = {k: _resize(images[k], rig_s.lens(k)) for k in LENSES}
         state["blurred_grey"] = {k: _grey(state["blurred"][k]) for k in LENSES}
-        bounds = pose_grid(rig, settings.max_blur_px, scale=scale, max_roll_px=roll)
+        grid_scale = scale
+        if si == len(scales) - 1:
+            grid_scale = scale / settings.final_pose_step  # the finest scale's lattice
+        bounds = pose_grid(rig, settings.max_blur_px, scale=grid_scale, max_roll_px=roll)
         state["bounds"] = bounds
         if si == 0:
             state["grid"] = bounds
