@@ -8,7 +8,8 @@ scenes x 2 seeds (two ``table-s1`` runs, ``--seed 0`` and ``--seed 1``) and
 for it to be higher with the DL prior than without. For every method this
 prints, per block and over all the blocks asked for, the mean over captures
 and both lenses of ``PSNR(method) - PSNR(blurred)``, plain and after
-alignment (``psnr_aligned``), and the number of (capture, lens) pairs. Rows
+alignment (``psnr_aligned``: a translation; ``psnr_rotation_aligned``: a camera
+rotation, :func:`dualdeblur.metrics.align_rotation`), and the number of (capture, lens) pairs. Rows
 of the files are matched on (config, scene, seed, lens); a method missing on
 a capture is left out of that capture.
 """
@@ -20,6 +21,9 @@ import csv
 from collections import defaultdict
 
 import numpy as np
+
+#: The image metrics whose gains are printed.
+METRICS = ("psnr", "psnr_aligned", "psnr_rotation_aligned")
 
 
 def load(paths):
@@ -35,7 +39,7 @@ def load(paths):
 def gains(vals, methods, blocks):
     out = defaultdict(lambda: defaultdict(list))
     for (m, c, sc, seed, lens, metric), v in vals.items():
-        if m not in methods or c not in blocks or metric not in ("psnr", "psnr_aligned"):
+        if m not in methods or c not in blocks or metric not in METRICS:
             continue
         ref = vals.get(("blurred", c, sc, seed, lens, metric))
         if ref is None:
@@ -60,15 +64,15 @@ def main(argv=None):
     blocks = args.blocks.split(",")
     g = gains(vals, set(methods), set(blocks))
     print(
-        f"{'method':18s} {'metric':13s} " + " ".join(f"{b:>14s}" for b in blocks) + "      all (n)"
+        f"{'method':18s} {'metric':21s} " + " ".join(f"{b:>14s}" for b in blocks) + "      all (n)"
     )
     for m in methods:
-        for metric in ("psnr", "psnr_aligned"):
+        for metric in METRICS:
             per = g.get((m, metric), {})
             cells = [f"{np.mean(per[b]):+14.2f}" if b in per else f"{'-':>14s}" for b in blocks]
             every = [x for b in blocks for x in per.get(b, [])]
             total = f"{np.mean(every):+8.2f} ({len(every)})" if every else "-"
-            print(f"{m:18s} {metric:13s} " + " ".join(cells) + f" {total}")
+            print(f"{m:18s} {metric:21s} " + " ".join(cells) + f" {total}")
     return 0
 
 

@@ -10,12 +10,19 @@ the narrow depth RMSE (m, 8 px border) of the depth step on the sharp true
 pair, on the blurred pair, and on the blurred pair after moving the wide view
 by the true relative mean pose (all of it, or its vertical part only). An
 oracle diagnostic: a blind method does not know ``m_n - m_w``.
+
+Then, per draw, the *shared time mass* of the two true MDFs, ``S(d) = sum
+min(T_n w_n, T_w w_w(. - d))`` (ms) over shifts ``d`` of the wide MDF (0.5-px
+bins, narrow pixels), against the windows' overlap: its value at ``d = 0``
+and its peak (value, where), on the MDFs as they are and smoothed by a
+Gaussian of 1 px — a cue for the relative gauge that only sharp MDFs give.
 """
 
 from __future__ import annotations
 
 import argparse
 
+import cv2
 import numpy as np
 
 from dualdeblur.bench.cli import parse_size
@@ -69,7 +76,57 @@ def main(argv=None):
                 f"{_rmse(cap, cap.narrow, _moved_wide(cap, [delta[0], 0.0, 0.0])):.2f}",
                 flush=True,
             )
+    print("seed | overlap (ms) | smoothing (px): S(0), max S at (vertical, horizontal px)")
+    for seed in args.seed:
+        cap = make_capture(
+            load_scene(SCENES[0]),
+            config="narrow-wide",
+            protocol="unconstrained",
+            seed=seed,
+            size=args.size,
+        )
+        rig, t = cap.rig, cap.truth
+        (a0, a1), (b0, b1) = rig.narrow.exposure, rig.wide.exposure
+        overlap = 1e3 * max(0.0, min(a1, b1) - max(a0, b0))
+        cells = []
+        for sigma in (0.0, 1.0):
+            dens = [
+                _density(t.poses, getattr(t, f"mdf_{k}"), rig.narrow.focal_px, 1e3 * (e1 - e0))
+                for k, (e0, e1) in (("narrow", (a0, a1)), ("wide", (b0, b1)))
+            ]
+            s0, smax, at = _shared_mass(*dens, sigma)
+            cells.append(f"{sigma:.0f}: {s0:.1f}, {smax:.1f} at ({at[0]:+.1f}, {at[1]:+.1f})")
+        print(f"{seed} | {overlap:.1f} | " + "; ".join(cells))
     return 0
+
+
+_BIN = 0.5  # px
+_HALF = 40.0  # px
+
+
+def _density(poses, w, f, duration_ms) -> np.ndarray:
+    """Time density (ms per bin) of an MDF on a (tilt, pan) grid of ``_BIN`` px."""
+    n = int(2 * _HALF / _BIN) + 1
+    xy = poses[:, :2] * f / _BIN + _HALF / _BIN
+    out, _, _ = np.histogram2d(xy[:, 0], xy[:, 1], bins=n, range=[[-0.5, n - 0.5]] * 2, weights=w)
+    return out * duration_ms / w.sum()
+
+
+def _shared_mass(dn, dw, sigma, max_px=15.0):
+    """``S(0)``, ``max_d S(d)`` and its ``d`` (px) for wide shifts up to ``max_px``."""
+    if sigma:
+        dn = cv2.GaussianBlur(dn, (0, 0), sigma / _BIN)
+        dw = cv2.GaussianBlur(dw, (0, 0), sigma / _BIN)
+    r = int(max_px / _BIN)
+    best, at, s0 = -1.0, (0.0, 0.0), 0.0
+    for i in range(-r, r + 1):
+        for j in range(-r, r + 1):
+            v = float(np.minimum(dn, np.roll(dw, (i, j), axis=(0, 1))).sum())
+            if i == 0 and j == 0:
+                s0 = v
+            if v > best + 1e-9:
+                best, at = v, (i * _BIN, j * _BIN)
+    return s0, best, at
 
 
 if __name__ == "__main__":

@@ -258,6 +258,11 @@ def test_deblur_evaluate_round_trip(tmp_path, capsys):
     assert ev["noise_sigma_255"] > 0
     lo, hi = sorted(ev[k]["reblur_rms_255"] for k in ("narrow", "wide"))
     assert lo <= ev["reblur_rms_255"] <= hi
+    # the rig is next to truth/: PSNR after the best camera rotation, never below no alignment
+    assert "rotation-aligned PSNR" in stdout
+    for k in ("narrow", "wide"):
+        assert ev[k]["psnr_rotation_aligned"] >= ev[k]["psnr"] - 0.05
+        assert ev[k]["psnr_rotation_aligned_blurred"] >= ev[k]["psnr_blurred"] - 0.05
     # the floor: the truth through the same operator explains most of the blur
     assert "the truth reblurred the same way" in stdout
     from dualdeblur.data import read_image

@@ -408,3 +408,36 @@ def test_alignment_undoes_a_subpixel_translation():
     np.testing.assert_array_equal(same, far)
     with pytest.raises(ValueError, match=r"alignment needs equal shapes"):
         align_translation(ref, ref[:10])
+
+
+def test_rotation_alignment_undoes_a_camera_rotation_that_a_translation_cannot():
+    import cv2
+    from scipy.ndimage import gaussian_filter
+
+    from dualdeblur.camera import Lens
+    from dualdeblur.metrics import align_rotation, psnr_aligned, psnr_rotation_aligned
+
+    rng = np.random.default_rng(4)
+    ref = gaussian_filter(rng.random((96, 128, 3)), (1.5, 1.5, 0)).astype(np.float32)
+    lens = Lens.from_mm35(128, 96, 16.0)  # a wide lens: f ~ 0.56 of the width
+    K = lens.K
+    true = np.array([0.01, -0.02, 0.005])  # tilt, pan, roll (radians)
+    R, _ = cv2.Rodrigues(true.reshape(3, 1))
+    H = K @ R @ np.linalg.inv(K)
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    moved = cv2.warpPerspective(ref, H, (128, 96), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+    aligned, rotvec = align_rotation(moved, ref, K, border=10)
+    np.testing.assert_allclose(rotvec, -true, atol=1e-3)  # the inverse rotation
+    rot = psnr_rotation_aligned(moved, ref, K, border=10)
+    assert rot == pytest.approx(psnr(aligned, ref, border=10))
+    assert rot > psnr_aligned(moved, ref, border=10) + 5  # a translation is not enough
+    # beyond max_shift (corner or centre motion) it is not trusted: back as is
+    same, r0 = align_rotation(moved, ref, K, border=10, max_shift=2.0)
+    np.testing.assert_array_equal(r0, 0)
+    np.testing.assert_array_equal(same, moved)
+    with pytest.raises(ValueError, match=r"alignment needs equal shapes"):
+        align_rotation(ref, ref[:10], K)
+    with pytest.raises(ValueError, match=r"K must be a finite \(3, 3\) intrinsic matrix"):
+        align_rotation(ref, ref, np.eye(2))
+    with pytest.raises(ValueError, match=r"leaves nothing inside a 60-pixel border"):
+        align_rotation(ref, ref, K, border=60)

@@ -614,8 +614,9 @@ def _add_evaluate(sub):
 
 def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
     """Figures of a result folder against a truth folder (see ``dualdeblur evaluate``)."""
+    from .camera import read_rig
     from .data import read_image
-    from .metrics import depth_rmse, psnr, psnr_aligned, ssim
+    from .metrics import depth_rmse, psnr, psnr_aligned, psnr_rotation_aligned, ssim
     from .results import read_result
 
     truth_dir = Path(truth_dir)
@@ -623,6 +624,8 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
         raise CLIError(f"{truth_dir}: not a truth folder (no truth.json)")
     res = read_result(result_dir)
     masks = np.load(truth_dir / "masks.npz")
+    rig_file = truth_dir.parent / "rig.toml"
+    rig = read_rig(rig_file) if rig_file.is_file() else None
     out = {}
     for k in ("narrow", "wide"):
         sharp = read_image(truth_dir / f"{k}.png")
@@ -636,12 +639,19 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
             "ssim": ssim(res[k], sharp, border=border),
             "psnr_aligned": psnr_aligned(res[k], sharp, border=border),
         }
+        if rig is not None:
+            K = rig.lens(k).K
+            row["psnr_rotation_aligned"] = psnr_rotation_aligned(res[k], sharp, K, border=border)
         blurred = truth_dir.parent / f"{k}.png"
         if blurred.is_file():
             b = read_image(blurred)
             row["psnr_blurred"] = psnr(b, sharp, border=border)
             row["ssim_blurred"] = ssim(b, sharp, border=border)
             row["psnr_aligned_blurred"] = psnr_aligned(b, sharp, border=border)
+            if rig is not None:
+                row["psnr_rotation_aligned_blurred"] = psnr_rotation_aligned(
+                    b, sharp, rig.lens(k).K, border=border
+                )
         z = np.load(truth_dir / f"depth_{k}.npy")
         seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
         row["depth_rmse_m"] = depth_rmse(res[f"depth_{k}"], z, mask=seen, border=border)
@@ -745,6 +755,16 @@ def cmd_evaluate(args) -> int:
         "aligned PSNR: after the best sub-pixel translation (a blind estimate is defined "
         "up to a global pose)"
     )
+    if all("psnr_rotation_aligned" in fig[k] for k in ("narrow", "wide")):
+        cells = [
+            f"{k} {fig[k]['psnr_rotation_aligned']:.2f} "
+            f"(blurred {fig[k].get('psnr_rotation_aligned_blurred', np.nan):.2f})"
+            for k in ("narrow", "wide")
+        ]
+        print(
+            "rotation-aligned PSNR (after the best camera rotation K R K^-1: the global pose "
+            "a translation matches only near the centre of a wide lens): " + ", ".join(cells)
+        )
     print(f"COR error: {fig['cor_error_m']:.3f} m")
     if "reblur_rms_255" in fig:
         pair = [f"{k} {fig[k]['depth_rmse_blurred_pair_m']:.3f}" for k in ("narrow", "wide")]

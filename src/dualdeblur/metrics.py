@@ -32,9 +32,11 @@ __all__ = [
     "depth_rmse",
     "ifc",
     "MAX_ALIGN_SHIFT_PX",
+    "align_rotation",
     "align_translation",
     "psnr",
     "psnr_aligned",
+    "psnr_rotation_aligned",
     "ssim",
     "vif",
     "vif_pixel",
@@ -634,4 +636,106 @@ def psnr_aligned(
 ) -> float:
     """PSNR (dB) after :func:`align_translation` (``border`` should exceed the shift)."""
     aligned, _ = align_translation(estimate, reference, max_shift=max_shift)
+    return psnr(aligned, reference, data_range=data_range, border=border)
+
+
+def _rotation_homography(K, Kinv, u, f) -> np.ndarray:
+    """``K R K^-1`` of the rotation vector ``u / f`` (``u`` in pixels at the focal length)."""
+    import cv2
+
+    R, _ = cv2.Rodrigues(np.asarray(u, np.float64).reshape(3, 1) / f)
+    return K @ R @ Kinv
+
+
+def align_rotation(estimate, reference, K, *, max_shift: float = MAX_ALIGN_SHIFT_PX, border=8):
+    """Bring ``estimate`` onto ``reference`` by the best rotation of the camera.
+
+    A blind deblurring result is defined up to a global camera pose. For a
+    rotating camera that is the homography ``K R K^-1``, which a translation
+    matches only near the image centre: at a wide lens's edge a pan moves the
+    image by ``1 + (x/f)^2`` times its motion at the centre. The rotation
+    ``R`` (3 parameters: tilt, pan, roll) minimises the squared difference of
+    the grey (BT.601 luma) images inside ``border``
+    (``scipy.optimize.least_squares``, trust-region reflective), started at
+    the phase-correlation translation of :func:`align_translation`; it is
+    applied with bilinear interpolation (OpenCV ``warpPerspective``, edges
+    replicated). A rotation that moves the centre or a corner by more than
+    ``max_shift`` pixels is not trusted and the image is returned as is.
+
+    Parameters
+    ----------
+    estimate, reference : (H, W) or (H, W, 3) float arrays of equal shape
+    K : (3, 3) array_like
+        Intrinsic matrix of the lens (pixels).
+    max_shift : float, pixels
+    border : int, pixels
+        Cropped from every side of the residual.
+
+    Returns
+    -------
+    aligned : float64 ndarray, the shape of ``estimate``
+    rotvec : (3,) float ndarray, radians (zeros if not trusted)
+    """
+    import cv2
+    from scipy.optimize import least_squares
+
+    e = np.asarray(estimate, np.float64)
+    r = np.asarray(reference, np.float64)
+    if e.shape != r.shape:
+        raise ValueError(f"alignment needs equal shapes, got {e.shape} and {r.shape}")
+    K = np.asarray(K, np.float64)
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0:
+        raise ValueError(f"K must be a finite (3, 3) intrinsic matrix, got shape {K.shape}")
+    h, w = e.shape[:2]
+    if min(h, w) <= 2 * border + 2:
+        raise ValueError(f"a {w}x{h} image leaves nothing inside a {border}-pixel border")
+    f = float(K[0, 0])
+    Kinv = np.linalg.inv(K)
+    luma = np.asarray(LUMA_BT601)
+    ge = (e @ luma if e.ndim == 3 else e).astype(np.float32)
+    gr = (r @ luma if r.ndim == 3 else r).astype(np.float64)
+    inner = (slice(border, h - border), slice(border, w - border))
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+
+    def warp(img, u):
+        H = _rotation_homography(K, Kinv, u, f)
+        return cv2.warpPerspective(img, H, (w, h), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+
+    def residual(u):
+        return (warp(ge, u)[inner] - gr[inner]).ravel()
+
+    # start: the translation (row, col) that phase correlation finds, as a pan/tilt;
+    # the warp samples the estimate at H x, so H should move the centre by -shift
+    _, shift = align_translation(e, r, max_shift=max_shift)
+    c = np.array([K[0, 2], K[1, 2], 1.0])
+    jac = np.empty((2, 2))
+    for a in range(2):
+        u = np.zeros(3)
+        u[a] = 1.0
+        q = _rotation_homography(K, Kinv, u, f) @ c
+        jac[:, a] = q[:2] / q[2] - c[:2]
+    u0 = np.zeros(3)
+    u0[:2] = np.linalg.solve(jac, -np.asarray(shift)[::-1])
+    fit = least_squares(residual, u0, method="trf", diff_step=0.02, xtol=1e-6, max_nfev=60)
+    u = fit.x
+    corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1], c], float)
+    moved = corners @ _rotation_homography(K, Kinv, u, f).T
+    motion = np.hypot(*(moved[:, :2] / moved[:, 2:] - corners[:, :2]).T)
+    if not np.all(motion <= max_shift):
+        return e, np.zeros(3)
+    out = warp(e.astype(np.float32), u).astype(np.float64).reshape(e.shape)
+    return out, u / f
+
+
+def psnr_rotation_aligned(
+    estimate,
+    reference,
+    K,
+    *,
+    data_range: float = 1.0,
+    border: int = 8,
+    max_shift: float = MAX_ALIGN_SHIFT_PX,
+) -> float:
+    """PSNR (dB) after :func:`align_rotation` (``border`` should exceed the motion)."""
+    aligned, _ = align_rotation(estimate, reference, K, max_shift=max_shift, border=border)
     return psnr(aligned, reference, data_range=data_range, border=border)

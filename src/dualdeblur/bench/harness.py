@@ -48,6 +48,7 @@ from ..metrics import (
     ifc,
     psnr,
     psnr_aligned,
+    psnr_rotation_aligned,
     ssim,
     vif,
 )
@@ -83,7 +84,7 @@ LENSES = ("narrow", "wide")
 #: the image border, which is not part of the scene.
 BORDER = 8
 #: Image metrics per lens, in the order of the tables.
-IMAGE_METRICS = ("psnr", "psnr_aligned", "ssim", "ifc", "vif")
+IMAGE_METRICS = ("psnr", "psnr_aligned", "psnr_rotation_aligned", "ssim", "ifc", "vif")
 #: Depth metrics of the narrow view: PSNR (dB, peak = true depth range), RMSE
 #: (metres) and the share of pixels off by more than 5 % of the true depth.
 DEPTH_METRICS = ("depth_psnr", "depth_rmse", "bad_pixel_ratio")
@@ -536,6 +537,8 @@ def score(capture: Capture, estimate: Estimate, *, border: int = BORDER) -> dict
         e, r = getattr(estimate, k), getattr(t, k)
         out[(k, "psnr")] = psnr(e, r, border=border)
         out[(k, "psnr_aligned")] = psnr_aligned(e, r, border=border)
+        K = capture.rig.lens(k).K
+        out[(k, "psnr_rotation_aligned")] = psnr_rotation_aligned(e, r, K, border=border)
         out[(k, "ssim")] = ssim(e, r, border=border)
         out[(k, "ifc")] = ifc(e, r, border=border)
         out[(k, "vif")] = vif(e, r, border=border)
