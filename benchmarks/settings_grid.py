@@ -6,9 +6,9 @@ Runs the pipeline (blind: the COR starts at the optical centre, as in
 ``dualdeblur bench table-s1``) once per ``--settings`` JSON object (``{}`` =
 the defaults) on 3 configurations (narrow-narrow, narrow-wide, wide-wide) x
 the 3 bundled scenes x ``--seed`` seeds, and prints for each the mean gain
-over the blurred input (dB, both lenses) per configuration, plain and
-aligned, and the narrow depth RMSE (median, max). For choosing a setting on
-seeds that are *not* the acceptance's (0, 1): e.g. ::
+over the blurred input (dB, both lenses) per configuration, plain, aligned
+(translation) and rotation-aligned, and the narrow depth RMSE (median, max).
+For choosing a setting on seeds that are *not* the acceptance's (0, 1): e.g. ::
 
     python benchmarks/settings_grid.py --seed 2 3 --settings '{}' '{"alpha_base": 3}'
 """
@@ -57,7 +57,7 @@ def main(argv=None):
                     fn = pipeline_method("dl-bmd", **over)
                     sc = score(cap, run_methods(cap, {"v": fn}, settings=base)["v"])
                     for lens in ("narrow", "wide"):
-                        for m in ("psnr", "psnr_aligned"):
+                        for m in ("psnr", "psnr_aligned", "psnr_rotation_aligned"):
                             g = sc[(lens, m)] - ref[(lens, m)]
                             gains[i].setdefault((config, m), []).append(g)
                             gains[i].setdefault(("all", m), []).append(g)
@@ -67,10 +67,19 @@ def main(argv=None):
                     flush=True,
                 )
     cols = [*CONFIGS, "all"]
-    print("settings | " + " | ".join(f"{c} plain / aligned" for c in cols) + " | depth med / max")
+    print(
+        "settings | "
+        + " | ".join(f"{c} plain / aligned / rotation-aligned" for c in cols)
+        + " | depth med / max"
+    )
     for over, g, d in zip(variants, gains, depth, strict=True):
         mean = {k: float(np.mean(v)) for k, v in g.items()}
-        cells = [f"{mean[(c, 'psnr')]:+.2f} / {mean[(c, 'psnr_aligned')]:+.2f}" for c in cols]
+        cells = [
+            " / ".join(
+                f"{mean[(c, m)]:+.2f}" for m in ("psnr", "psnr_aligned", "psnr_rotation_aligned")
+            )
+            for c in cols
+        ]
         tail = f" | {np.median(d):.2f} / {max(d):.2f}"
         print(f"{json.dumps(over)} | " + " | ".join(cells) + tail)
     return 0

@@ -431,8 +431,8 @@ def test_rotation_alignment_undoes_a_camera_rotation_that_a_translation_cannot()
     rot = psnr_rotation_aligned(moved, ref, K, border=10)
     assert rot == pytest.approx(psnr(aligned, ref, border=10))
     assert rot > psnr_aligned(moved, ref, border=10) + 5  # a translation is not enough
-    # beyond max_shift (corner or centre motion) it is not trusted: back as is
-    same, r0 = align_rotation(moved, ref, K, border=10, max_shift=2.0)
+    # beyond max_shift (the centre moves ~1.3 px) it is not trusted: back as is
+    same, r0 = align_rotation(moved, ref, K, border=10, max_shift=1.0)
     np.testing.assert_array_equal(r0, 0)
     np.testing.assert_array_equal(same, moved)
     with pytest.raises(ValueError, match=r"alignment needs equal shapes"):

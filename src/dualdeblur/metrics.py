@@ -659,8 +659,9 @@ def align_rotation(estimate, reference, K, *, max_shift: float = MAX_ALIGN_SHIFT
     (``scipy.optimize.least_squares``, trust-region reflective), started at
     the phase-correlation translation of :func:`align_translation`; it is
     applied with bilinear interpolation (OpenCV ``warpPerspective``, edges
-    replicated). A rotation that moves the centre or a corner by more than
-    ``max_shift`` pixels is not trusted and the image is returned as is.
+    replicated). A rotation that moves the image centre, or by its roll a
+    corner, by more than ``max_shift`` pixels is not trusted (as a translation
+    beyond it is not) and the image is returned as is.
 
     Parameters
     ----------
@@ -718,10 +719,12 @@ def align_rotation(estimate, reference, K, *, max_shift: float = MAX_ALIGN_SHIFT
     u0[:2] = np.linalg.solve(jac, -np.asarray(shift)[::-1])
     fit = least_squares(residual, u0, method="trf", diff_step=0.02, xtol=1e-6, max_nfev=60)
     u = fit.x
-    corners = np.array([[0, 0, 1], [w - 1, 0, 1], [0, h - 1, 1], [w - 1, h - 1, 1], c], float)
-    moved = corners @ _rotation_homography(K, Kinv, u, f).T
-    motion = np.hypot(*(moved[:, :2] / moved[:, 2:] - corners[:, :2]).T)
-    if not np.all(motion <= max_shift):
+    # trusted as far as a translation is: the centre moves by at most max_shift, and
+    # so does a corner by the roll alone (a pan moves a wide lens's corners more)
+    q = _rotation_homography(K, Kinv, u, f) @ c
+    centre = float(np.hypot(*(q[:2] / q[2] - c[:2])))
+    roll = abs(float(u[2]) / f) * 0.5 * math.hypot(w, h)
+    if not (centre <= max_shift and roll <= max_shift):
         return e, np.zeros(3)
     out = warp(e.astype(np.float32), u).astype(np.float64).reshape(e.shape)
     return out, u / f
