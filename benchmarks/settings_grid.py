@@ -40,6 +40,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, nargs="+", default=[2, 3], help="capture seeds")
     ap.add_argument("--settings", nargs="+", default=["{}"], help="JSON Settings overrides")
     ap.add_argument("--size", type=parse_size, default=(192, 128), help="WxH of both views")
+    ap.add_argument(
+        "--configs", nargs="+", default=list(CONFIGS), choices=CONFIGS, help="configurations"
+    )
     args = ap.parse_args(argv)
     variants = [json.loads(s) for s in args.settings]
     blur = blur_for_size(args.size)
@@ -48,7 +51,7 @@ def main(argv=None):
     t0 = time.perf_counter()
     for scene_name in SCENES:
         scene = load_scene(scene_name)
-        for config in CONFIGS:
+        for config in args.configs:
             for seed in args.seed:
                 cap = make_capture(scene, config=config, seed=seed, size=args.size)
                 base = bench_settings(blur, seed=seed)
@@ -66,7 +69,7 @@ def main(argv=None):
                     f"  {scene_name} {config} seed {seed} done ({time.perf_counter() - t0:.0f} s)",
                     flush=True,
                 )
-    cols = [*CONFIGS, "all"]
+    cols = [*args.configs, "all"]
     print(
         "settings | "
         + " | ".join(f"{c} plain / aligned / rotation-aligned" for c in cols)

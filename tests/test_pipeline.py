@@ -176,3 +176,15 @@ def test_register_to_input_moves_the_latent_onto_the_blurred_image(small_rig):
         before = np.abs(img - blurred[k])[inner].mean()
         after = np.abs(state["latent"][k] - blurred[k])[inner].mean()
         assert after < 0.35 * before, (k, before, after)
+
+
+def test_prior_focal_weights_the_shorter_lens_prior_down_for_the_longer_lens():
+    from dualdeblur.pipeline import _prior_focal_factor
+
+    cap = _capture()  # narrow-wide: the narrow's focal length is twice the wide's
+    rig = cap.rig
+    assert rig.narrow.focal_px == pytest.approx(2 * rig.wide.focal_px)
+    on, off = Settings(prior_focal=True), Settings()
+    assert _prior_focal_factor(rig, "narrow", "wide", on) == pytest.approx(0.25)
+    assert _prior_focal_factor(rig, "wide", "narrow", on) == 1.0
+    assert _prior_focal_factor(rig, "narrow", "wide", off) == 1.0

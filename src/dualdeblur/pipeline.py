@@ -92,6 +92,10 @@ class Settings:
         ``"plain"``: the paper's ``alpha ||w_n - w_w||^2``; ``"window"``
         (default): the same, weighted by the exposure windows' overlap
         (intersection over union, 1 for equal windows); ``"none"``: no prior.
+    prior_focal : bool
+        Weight each lens's prior by ``min(1, (f_other / f_lens)^2)``: the
+        longer lens takes the shorter one's coarser MDF as a weaker prior
+        (ours; equal lenses unchanged).
     tv_weight : float
         TV weight of the latent step for images in [0, 1] (S2f's 0.005 for a
         data term without the 1/2 of ours: 0.0025).
@@ -194,6 +198,7 @@ class Settings:
     lambda3: float = LAMBDA3
     alpha_base: float = ALPHA_BASE
     prior: str = "window"
+    prior_focal: bool = False
     tv_weight: float = TV_WEIGHT
     tv_weight_intermediate: float = 0.02
     estimate_cor: bool = False
@@ -376,7 +381,7 @@ def mdf_step(state, settings):
                 state["blurred_grey"][k],
                 keep_gradients=settings.keep_gradients,
                 prior=mdfs.get(other, state["mdf"][other]),
-                alpha=alpha,
+                alpha=alpha * _prior_focal_factor(state["rig"], k, other, settings),
                 lam=settings.lambda3,
                 x0=state["mdf"][k],
                 constraint=settings.mdf_constraint,
@@ -396,6 +401,19 @@ def mdf_step(state, settings):
     state["grid"] = new_grid
     if settings.centre:
         state["last"]["centre_shift"] = centre_mdfs(state)
+
+
+def _prior_focal_factor(rig, lens, other, settings) -> float:
+    """``min(1, (f_other / f_lens)^2)`` with ``Settings.prior_focal``, else 1.
+
+    An MDF on the common pose lattice is seen at ``f`` pixels per radian: the
+    longer lens resolves it ``f_n / f_w`` times finer, so the shorter lens's
+    MDF is the weaker prior for it (and not the other way round).
+    """
+    if not settings.prior_focal:
+        return 1.0
+    ratio = rig.lens(other).focal_px / rig.lens(lens).focal_px
+    return min(1.0, ratio**2)
 
 
 def _warp_views(state, pose, interpolation) -> None:
