@@ -3,7 +3,8 @@
     python benchmarks/bench_blind.py CAPTURE_DIR [--settings JSON] [--true-cor] [--trace]
 
 Prints one JSON line: PSNR of the blurred and the deblurred views against the
-sharp truth (8 px border), also after the best translation (``aligned_*``),
+sharp truth (8 px border), also after the best translation (``aligned_*``)
+and the best camera rotation (``rotation_aligned_*``),
 the *MDF quality* of each final MDF (the true sharp image reblurred with the
 estimated MDF on the true depth and COR, PSNR against the blurred input: the
 truth MDF scores about 41 dB on the motorcycle capture, a delta at the
@@ -33,7 +34,7 @@ import numpy as np
 from dualdeblur import pipeline as P
 from dualdeblur.blur import LensBlur
 from dualdeblur.camera import read_rig
-from dualdeblur.metrics import psnr, psnr_aligned
+from dualdeblur.metrics import psnr, psnr_aligned, psnr_rotation_aligned
 from dualdeblur.synth import read_capture
 
 BORDER = 8
@@ -110,6 +111,10 @@ def main(argv=None):
         for name, img in (("blurred", getattr(cap, k)), ("deblurred", getattr(res, k))):
             out[f"aligned_{name}_{k}"] = round(
                 psnr_aligned(img, getattr(truth, k), border=BORDER), 2
+            )
+            out[f"rotation_aligned_{name}_{k}"] = round(
+                psnr_rotation_aligned(img, getattr(truth, k), cap.rig.lens(k).K, border=BORDER),
+                2,
             )
         out[f"mdf_quality_{k}"] = round(
             mdf_quality(

@@ -74,6 +74,7 @@ def test_registry_has_the_papers_methods():
         "dl-bmd-simplex",
         "dl-bmd-roll",
         "dl-bmd-plain-prior",
+        "dl-bmd-prior-focal",
     ]
 
 

@@ -444,6 +444,7 @@ METHODS: dict[str, MethodFn] = {
     "dl-bmd-simplex": pipeline_method("dl-bmd-simplex", mdf_constraint="simplex"),
     "dl-bmd-roll": pipeline_method("dl-bmd-roll", max_roll_px=None),
     "dl-bmd-plain-prior": pipeline_method("dl-bmd-plain-prior", prior="plain"),
+    "dl-bmd-prior-focal": pipeline_method("dl-bmd-prior-focal", prior_focal=True),
 }
 #: The methods ``table-s1`` runs by default (the paper's table; the others on request).
 TABLE_METHODS = ("blurred", "oracle", "homography", "dl-bmd-noprior", "l0-uniform", "dl-bmd")
