@@ -254,7 +254,11 @@ def test_deblur_evaluate_round_trip(tmp_path, capsys):
     assert "depth RMSE from the blurred pair" in stdout and "reblur residual" in stdout
     for k in ("narrow", "wide"):
         assert 0 < ev[k]["depth_rmse_blurred_pair_m"] < 100
+        assert 0 < ev[k]["depth_rmse_truth_pair_m"] < 100
         assert 0 < ev[k]["reblur_rms_255"] < 50
+    assert "the same depth step on the sharp truth pair" in stdout
+    assert "wide depth RMSE inside the narrow's field / extrapolated outside it" in stdout
+    assert ev["wide"]["depth_rmse_in_field_m"] > 0 and ev["wide"]["depth_rmse_extrapolated_m"] > 0
     assert ev["noise_sigma_255"] > 0
     lo, hi = sorted(ev[k]["reblur_rms_255"] for k in ("narrow", "wide"))
     assert lo <= ev["reblur_rms_255"] <= hi

@@ -595,9 +595,10 @@ def _add_evaluate(sub):
             "PSNR after the best sub-pixel translation (<= 10 px; blind estimates are defined "
             "up to a global pose), and the depth RMSE (metres) over pixels the source saw "
             "(not disoccluded). With the capture folder next to truth/, also the depth RMSE "
-            "of the blurred pair and the reblur residual (the result blurred with its own "
-            "MDFs, depth and COR against the input, RMS in grey levels of 255, beside the "
-            "capture's noise)."
+            "of the blurred pair (and of the sharp truth pair: the depth step's own floor), the "
+            "PSNR after the best camera rotation, and the reblur residual (the result blurred "
+            "with its own MDFs, depth and COR against the input, RMS in grey levels of 255, "
+            "beside the capture's noise)."
         ),
     )
     p.add_argument("result", type=Path, metavar="OUT")
@@ -655,6 +656,9 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
         z = np.load(truth_dir / f"depth_{k}.npy")
         seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
         row["depth_rmse_m"] = depth_rmse(res[f"depth_{k}"], z, mask=seen, border=border)
+        field = Path(result_dir) / "depth_wide_measured.png"
+        if k == "wide" and field.is_file():
+            row.update(_field_split(res["depth_wide"], z, read_image(field) > 0.5, seen, border))
         out[k] = row
     meta = json.loads((truth_dir / "truth.json").read_text())
     out["cor_error_m"] = float(
@@ -668,6 +672,19 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
         out.update(extra)
     if "noise_sigma_255" in meta:
         out["noise_sigma_255"] = float(meta["noise_sigma_255"])
+    return out
+
+
+def _field_split(z, zt, measured, seen, border) -> dict:
+    """Wide depth RMSE inside the narrow's field of view and outside it (extrapolated)."""
+    from .metrics import depth_rmse
+
+    measured = measured[..., 0] if measured.ndim == 3 else measured
+    ok = np.ones(zt.shape, bool) if seen is None else seen
+    out = {}
+    for name, part in (("in_field", measured), ("extrapolated", ~measured)):
+        if np.any(part & ok):
+            out[f"depth_rmse_{name}_m"] = depth_rmse(z, zt, mask=part & ok, border=border)
     return out
 
 
@@ -698,6 +715,20 @@ def _blurred_pair_figures(res, capture, truth_dir, masks, border) -> dict:
         zt = np.load(truth_dir / f"depth_{k}.npy")
         seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
         out[k] = {"depth_rmse_blurred_pair_m": depth_rmse(z, zt, mask=seen, border=border)}
+        if k == "wide":
+            split = _field_split(z, zt, est.wide_measured, seen, border)
+            out[k].update({f"{n}_blurred_pair": v for n, v in split.items()})
+    # the depth step's own floor: the same step on the sharp truth pair
+    if all((truth_dir / f"{k}.png").is_file() for k in ("narrow", "wide")):
+        sharp = {
+            k: read_image(truth_dir / f"{k}.png").mean(axis=2).astype(np.float32)
+            for k in ("narrow", "wide")
+        }
+        est_t = estimate_depth(sharp["narrow"], sharp["wide"], rig)
+        for k, z in (("narrow", est_t.narrow), ("wide", est_t.wide)):
+            zt = np.load(truth_dir / f"depth_{k}.npy")
+            seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
+            out[k]["depth_rmse_truth_pair_m"] = depth_rmse(z, zt, mask=seen, border=border)
 
     def reblur_rms(cor, sharp, depth, poses, mdf, key) -> None:
         sq, n = 0.0, 0
@@ -768,7 +799,19 @@ def cmd_evaluate(args) -> int:
     print(f"COR error: {fig['cor_error_m']:.3f} m")
     if "reblur_rms_255" in fig:
         pair = [f"{k} {fig[k]['depth_rmse_blurred_pair_m']:.3f}" for k in ("narrow", "wide")]
-        print("depth RMSE from the blurred pair (m): " + ", ".join(pair))
+        line = "depth RMSE from the blurred pair (m): " + ", ".join(pair)
+        if all("depth_rmse_truth_pair_m" in fig[k] for k in ("narrow", "wide")):
+            floor = [f"{fig[k]['depth_rmse_truth_pair_m']:.3f}" for k in ("narrow", "wide")]
+            line += " (the same depth step on the sharp truth pair: " + ", ".join(floor) + ")"
+        print(line)
+        w = fig["wide"]
+        names = ("depth_rmse_in_field_m", "depth_rmse_extrapolated_m")
+        if all(n in w and f"{n}_blurred_pair" in w for n in names):
+            print(
+                "wide depth RMSE inside the narrow's field / extrapolated outside it (m): "
+                f"result {w[names[0]]:.3f} / {w[names[1]]:.3f}, blurred pair "
+                f"{w[names[0] + '_blurred_pair']:.3f} / {w[names[1] + '_blurred_pair']:.3f}"
+            )
         noise = fig.get("noise_sigma_255")
         floor = fig.get("reblur_rms_truth_255")
         notes = []
