@@ -75,6 +75,7 @@ def test_registry_has_the_papers_methods():
         "dl-bmd-roll",
         "dl-bmd-plain-prior",
         "dl-bmd-prior-focal",
+        "dl-bmd-true-cor",
     ]
 
 

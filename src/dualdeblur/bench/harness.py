@@ -27,6 +27,10 @@ evaluation (DESIGN.md §3, "Baselines"):
 ``"dl-bmd"``
     DL-BMD with its defaults (:func:`dualdeblur.pipeline.deblur`).
 
+On request also variants (``"dl-bmd-simplex"``, ``"dl-bmd-roll"``, ...; see
+:data:`METHODS`), among them ``"dl-bmd-true-cor"``: DL-BMD with the COR held
+at the truth (an oracle for what the COR step could give).
+
 Every method reports what comes out; nothing here is tuned per method.
 :func:`score` computes the paper's metrics against the truth.
 """
@@ -372,13 +376,16 @@ def method_oracle(capture: Capture, settings: Settings) -> Estimate:
     return Estimate(out["narrow"], out["wide"], zn, zw, "pair")
 
 
-def pipeline_method(name: str = "dl-bmd", **overrides) -> MethodFn:
+def pipeline_method(name: str = "dl-bmd", *, true_cor: bool = False, **overrides) -> MethodFn:
     """A method that runs :func:`dualdeblur.pipeline.deblur` with settings overridden.
 
     Parameters
     ----------
     name : str
         For the docstring of the returned function.
+    true_cor : bool
+        Start the COR at the truth instead of the optical centre (an oracle
+        diagnostic: with the COR step off, as by default, it stays there).
     **overrides
         Fields of :class:`dualdeblur.pipeline.Settings` replaced in the base
         settings (e.g. ``prior="none"``, ``estimate_cor=False``,
@@ -387,14 +394,16 @@ def pipeline_method(name: str = "dl-bmd", **overrides) -> MethodFn:
     Returns
     -------
     callable(capture, settings) -> Estimate
-        Blind: the rig's COR is reset to the optical centre first. With
+        Blind: the rig's COR is reset to the optical centre first (unless
+        ``true_cor``). With
         ``model="homography"`` (no depth) the depth is estimated from the
         deblurred pair.
     """
 
     def run(capture: Capture, settings: Settings) -> Estimate:
         s = replace(settings, **overrides)
-        res = deblur(capture.narrow, capture.wide, _blind_rig(capture), settings=s)
+        rig = capture.rig.with_cor(_truth(capture).cor) if true_cor else _blind_rig(capture)
+        res = deblur(capture.narrow, capture.wide, rig, settings=s)
         n, w = _rgb(res.narrow), _rgb(res.wide)
         extra = {
             "cor": res.cor,
@@ -445,6 +454,7 @@ METHODS: dict[str, MethodFn] = {
     "dl-bmd-roll": pipeline_method("dl-bmd-roll", max_roll_px=None),
     "dl-bmd-plain-prior": pipeline_method("dl-bmd-plain-prior", prior="plain"),
     "dl-bmd-prior-focal": pipeline_method("dl-bmd-prior-focal", prior_focal=True),
+    "dl-bmd-true-cor": pipeline_method("dl-bmd-true-cor", true_cor=True),
 }
 #: The methods ``table-s1`` runs by default (the paper's table; the others on request).
 TABLE_METHODS = ("blurred", "oracle", "homography", "dl-bmd-noprior", "l0-uniform", "dl-bmd")
