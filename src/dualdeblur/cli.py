@@ -709,26 +709,27 @@ def _blurred_pair_figures(res, capture, truth_dir, masks, border) -> dict:
     rig = read_rig(capture / "rig.toml")
     blurred = {k: read_image(capture / f"{k}.png") for k in ("narrow", "wide")}
     grey = {k: blurred[k].mean(axis=2).astype(np.float32) for k in blurred}
-    est = estimate_depth(grey["narrow"], grey["wide"], rig)
-    out = {}
-    for k, z in (("narrow", est.narrow), ("wide", est.wide)):
-        zt = np.load(truth_dir / f"depth_{k}.npy")
-        seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
-        out[k] = {"depth_rmse_blurred_pair_m": depth_rmse(z, zt, mask=seen, border=border)}
-        if k == "wide":
-            split = _field_split(z, zt, est.wide_measured, seen, border)
-            out[k].update({f"{n}_blurred_pair": v for n, v in split.items()})
+    out = {"narrow": {}, "wide": {}}
+
+    def pair_depth_rmse(pair, key, split=False) -> None:
+        """Depth RMSE per lens of the depth step on one image pair (grey)."""
+        est = estimate_depth(pair["narrow"], pair["wide"], rig)
+        for k, z in (("narrow", est.narrow), ("wide", est.wide)):
+            zt = np.load(truth_dir / f"depth_{k}.npy")
+            seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
+            out[k][f"depth_rmse_{key}_m"] = depth_rmse(z, zt, mask=seen, border=border)
+            if split and k == "wide":
+                parts = _field_split(z, zt, est.wide_measured, seen, border)
+                out[k].update({f"{n}_{key}": v for n, v in parts.items()})
+
+    pair_depth_rmse(grey, "blurred_pair", split=True)
     # the depth step's own floor: the same step on the sharp truth pair
     if all((truth_dir / f"{k}.png").is_file() for k in ("narrow", "wide")):
         sharp = {
             k: read_image(truth_dir / f"{k}.png").mean(axis=2).astype(np.float32)
             for k in ("narrow", "wide")
         }
-        est_t = estimate_depth(sharp["narrow"], sharp["wide"], rig)
-        for k, z in (("narrow", est_t.narrow), ("wide", est_t.wide)):
-            zt = np.load(truth_dir / f"depth_{k}.npy")
-            seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
-            out[k]["depth_rmse_truth_pair_m"] = depth_rmse(z, zt, mask=seen, border=border)
+        pair_depth_rmse(sharp, "truth_pair")
 
     def reblur_rms(cor, sharp, depth, poses, mdf, key) -> None:
         sq, n = 0.0, 0

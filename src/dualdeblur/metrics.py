@@ -609,6 +609,16 @@ def align_translation(estimate, reference, *, max_shift: float = MAX_ALIGN_SHIFT
     shift : (2,) float, the (row, column) shift applied, pixels
     """
     from scipy.ndimage import shift as nd_shift
+
+    e, shift = _translation_peak(estimate, reference, max_shift)
+    if not shift.any():
+        return e, shift
+    full = tuple(shift) + (0.0,) * (e.ndim - 2)
+    return nd_shift(e, full, order=1, mode="nearest"), shift
+
+
+def _translation_peak(estimate, reference, max_shift) -> tuple[np.ndarray, np.ndarray]:
+    """``(estimate as float64, (row, col) phase-correlation shift)``; zeros if not trusted."""
     from skimage.registration import phase_cross_correlation
 
     e = np.asarray(estimate, np.float64)
@@ -622,8 +632,7 @@ def align_translation(estimate, reference, *, max_shift: float = MAX_ALIGN_SHIFT
     shift = np.asarray(shift, np.float64)
     if not np.all(np.abs(shift) <= max_shift):
         return e, np.zeros(2)
-    full = tuple(shift) + (0.0,) * (e.ndim - 2)
-    return nd_shift(e, full, order=1, mode="nearest"), shift
+    return e, shift
 
 
 def psnr_aligned(
@@ -707,7 +716,7 @@ def align_rotation(estimate, reference, K, *, max_shift: float = MAX_ALIGN_SHIFT
 
     # start: the translation (row, col) that phase correlation finds, as a pan/tilt;
     # the warp samples the estimate at H x, so H should move the centre by -shift
-    _, shift = align_translation(e, r, max_shift=max_shift)
+    _, shift = _translation_peak(e, r, max_shift)
     c = np.array([K[0, 2], K[1, 2], 1.0])
     jac = np.empty((2, 2))
     for a in range(2):
