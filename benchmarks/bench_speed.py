@@ -17,7 +17,11 @@ lines go to stderr as it runs.
 Usage::
 
     python benchmarks/bench_speed.py [--repeat 3] [--size 1280x720] [--blur-px 30]
-        [--settings JSON] [--json out.json]
+        [--settings JSON [JSON ...]] [--json out.json]
+
+With several ``--settings`` the runs interleave and the later settings' times
+are also reported as ratios to the first's in the same round (the machine's
+pace swings by a third between rounds, much less within one).
 """
 
 from __future__ import annotations
@@ -122,44 +126,8 @@ def child(size, blur_px, settings_json) -> dict:
     }
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3, help="runs (median reported)")
-    ap.add_argument("--size", type=parse_size, default=(1280, 720), help="WxH of both views")
-    ap.add_argument("--blur-px", type=float, default=30.0, help="largest blur, narrow lens")
-    ap.add_argument("--settings", default="{}", help="JSON object of Settings fields")
-    ap.add_argument("--json", default=None, help="also write the runs to this file")
-    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
-    args = ap.parse_args(argv)
-    if args.child:
-        print(json.dumps(child(args.size, args.blur_px, args.settings)))
-        return 0
-    if args.repeat < 1:
-        ap.error("--repeat must be >= 1")
-    runs = []
-    for i in range(args.repeat):
-        cmd = [
-            sys.executable,
-            __file__,
-            "--child",
-            "--size",
-            f"{args.size[0]}x{args.size[1]}",
-            "--blur-px",
-            str(args.blur_px),
-            "--settings",
-            args.settings,
-        ]
-        out = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, check=True)
-        run = json.loads(out.stdout.strip().splitlines()[-1])
-        runs.append(run)
-        stages = ", ".join(f"{k} {v:.1f}" for k, v in run["stages_s"].items())
-        print(
-            f"run {i + 1}/{args.repeat}: {run['wall_s']:.1f} s, peak {run['peak_rss_mb']:.0f} MB;"
-            f" stages (s, all scales): {stages}; host check (one 1280x720 remap, before/after)"
-            f" {run['host_check_ms'][0]:.2f}/{run['host_check_ms'][1]:.2f} ms",
-            flush=True,
-        )
-    med = {
+def _median(runs) -> dict:
+    return {
         "wall_s": statistics.median(r["wall_s"] for r in runs),
         "peak_rss_mb": max(r["peak_rss_mb"] for r in runs),
         "stages_s": {
@@ -172,20 +140,83 @@ def main(argv=None):
             for k in runs[0]["final_iteration_s"]
         },
     }
-    print(
-        json.dumps(
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3, help="runs per setting (median reported)")
+    ap.add_argument("--size", type=parse_size, default=(1280, 720), help="WxH of both views")
+    ap.add_argument("--blur-px", type=float, default=30.0, help="largest blur, narrow lens")
+    ap.add_argument(
+        "--settings",
+        nargs="+",
+        default=["{}"],
+        help="JSON object(s) of Settings fields; with several, the runs interleave (A B A B "
+        "...) and each run's time is also given as a ratio to the first setting's run of "
+        "the same round, so that the machine's swings cancel",
+    )
+    ap.add_argument("--json", default=None, help="also write the runs to this file")
+    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child:
+        print(json.dumps(child(args.size, args.blur_px, args.settings[0])))
+        return 0
+    if args.repeat < 1:
+        ap.error("--repeat must be >= 1")
+    for text in args.settings:
+        try:
+            if not isinstance(json.loads(text), dict):
+                raise ValueError
+        except ValueError:
+            ap.error(f"--settings must be JSON objects, got {text!r}")
+    runs = {text: [] for text in args.settings}
+    ratios = {text: [] for text in args.settings[1:]}
+    for i in range(args.repeat):
+        for j, text in enumerate(args.settings):
+            cmd = [
+                sys.executable,
+                __file__,
+                "--child",
+                "--size",
+                f"{args.size[0]}x{args.size[1]}",
+                "--blur-px",
+                str(args.blur_px),
+                "--settings",
+                text,
+            ]
+            out = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, check=True)
+            run = json.loads(out.stdout.strip().splitlines()[-1])
+            runs[text].append(run)
+            ratio = ""
+            if j > 0:
+                ratios[text].append(run["wall_s"] / runs[args.settings[0]][i]["wall_s"])
+                ratio = f" ({ratios[text][-1]:.2f}x the first setting's)"
+            stages = ", ".join(f"{k} {v:.1f}" for k, v in run["stages_s"].items())
+            print(
+                f"run {i + 1}/{args.repeat} {text}: {run['wall_s']:.1f} s{ratio}, peak "
+                f"{run['peak_rss_mb']:.0f} MB; stages (s, all scales): {stages}; host check "
+                f"(one 1280x720 remap, before/after) {run['host_check_ms'][0]:.2f}/"
+                f"{run['host_check_ms'][1]:.2f} ms",
+                flush=True,
+            )
+    summary = []
+    for text in args.settings:
+        med = _median(runs[text])
+        if text in ratios:
+            med["wall_ratio_to_first"] = statistics.median(ratios[text])
+        summary.append(
             {
                 "size": args.size,
                 "blur_px": args.blur_px,
-                "settings": json.loads(args.settings),
+                "settings": json.loads(text),
                 "repeat": args.repeat,
                 **med,
             }
         )
-    )
+        print(json.dumps(summary[-1]))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"runs": runs, "median": med}, fh, indent=1)
+            json.dump({"runs": runs, "median": summary}, fh, indent=1)
     return 0
 
 

@@ -362,7 +362,7 @@ def test_deblur_with_the_uniform_start(tmp_path, capsys):
     argv = ["deblur", str(cap), "-o", str(out), "--scales", "1", "--iterations", "1"]
     rc, _, err = run(
         [*argv, "--max-blur-px", "6", "--start", "uniform", "--no-centre", "--no-register"]
-        + ["--max-roll-px", "2", "--latent-pose-merge", "1"],
+        + ["--max-roll-px", "2", "--latent-pose-merge", "1", "--final-iterations", "2"],
         capsys,
     )
     assert rc == 0, err
@@ -371,3 +371,4 @@ def test_deblur_with_the_uniform_start(tmp_path, capsys):
     settings = result["settings"]
     assert settings["centre"] is False and settings["register"] is False
     assert settings["max_roll_px"] == 2 and settings["latent_pose_merge"] == 1
+    assert settings["final_iterations"] == 2 and len(result["history"]) == 2

@@ -73,6 +73,7 @@ def test_exposure_overlap():
         (dict(max_blur_px=0), r"max_blur_px must be > 0"),
         (dict(latent_pose_merge=0.5), r"latent_pose_merge must be >= 1 \(lattice steps"),
         (dict(final_pose_step=2.0), r"final_pose_step must be in \(0, 1\] \(lattice steps\)"),
+        (dict(final_iterations=0), r"final_iterations must be >= 1 or None, got 0"),
     ],
 )
 def test_bad_settings(kwargs, match):
@@ -188,3 +189,12 @@ def test_prior_focal_weights_the_shorter_lens_prior_down_for_the_longer_lens():
     assert _prior_focal_factor(rig, "narrow", "wide", on) == pytest.approx(0.25)
     assert _prior_focal_factor(rig, "wide", "narrow", on) == 1.0
     assert _prior_focal_factor(rig, "narrow", "wide", off) == 1.0
+
+
+def test_final_iterations_set_the_finest_scale_only():
+    cap = _capture()
+    s = Settings(n_scales=2, iterations=2, final_iterations=3, max_blur_px=6)
+    res = deblur(cap.narrow, cap.wide, cap.rig, settings=s)
+    scales = [h["scale"] for h in res.history]
+    assert scales == [2, 2, 1, 1, 1]
+    assert [h["rgb"] for h in res.history] == [False, False, False, True, True]

@@ -426,6 +426,14 @@ def _add_deblur(sub):
     p.add_argument("--scales", type=int, default=5, help="number of scales (S2f: 5)")
     p.add_argument("--iterations", type=int, default=6, help="iterations per scale (S2f: 6)")
     p.add_argument(
+        "--final-iterations",
+        type=int,
+        default=None,
+        metavar="N",
+        help="iterations at the finest scale (default: --iterations); 4 is a faster mode, "
+        "same PSNR on the simulated benchmarks (docs/benchmarks.md, Speed)",
+    )
+    p.add_argument(
         "--max-blur-px",
         type=float,
         default=30.0,
@@ -545,6 +553,7 @@ def cmd_deblur(args) -> int:
     settings = Settings(
         n_scales=args.scales,
         iterations=args.iterations,
+        final_iterations=args.final_iterations,
         max_blur_px=args.max_blur_px,
         prior=args.prior,
         estimate_cor=args.estimate_cor,

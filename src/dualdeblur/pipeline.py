@@ -111,6 +111,9 @@ class Settings:
     rgb_iterations : int
         The last this-many iterations of the finest scale estimate RGB latent
         images (S2f: grey until the final scale's 5th iteration).
+    final_iterations : int or None
+        Iterations at the finest scale (the RGB ones included); ``None``:
+        ``iterations``, the paper's 6.
     tv_weight_intermediate : float
         TV weight of the grey intermediate latent images (ours: 0.02; the
         paper's weight, ``tv_weight``, is used for the final RGB images). A
@@ -204,6 +207,7 @@ class Settings:
     estimate_cor: bool = False
     model: str = "dual-lens"
     rgb_iterations: int = 2
+    final_iterations: int | None = None
     mdf_max_pixels: int = 20000
     mdf_sampling: str = "uniform"
     mdf_joint: bool = False
@@ -234,6 +238,8 @@ class Settings:
     def __post_init__(self):
         if self.n_scales < 1 or self.iterations < 1:
             raise ValueError("n_scales and iterations must be >= 1")
+        if self.final_iterations is not None and self.final_iterations < 1:
+            raise ValueError(f"final_iterations must be >= 1 or None, got {self.final_iterations}")
         if not 0 < self.scale_factor < 1:
             raise ValueError(f"scale_factor must be in (0, 1), got {self.scale_factor}")
         if self.prior not in ("window", "plain", "none"):
@@ -714,9 +720,12 @@ def deblur(
                 rig_s.wide.shape[::-1],
                 interpolation=cv2.INTER_NEAREST,
             ).astype(bool)
-        for it in range(1, settings.iterations + 1):
-            last_scale = si == len(scales) - 1
-            state["rgb"] = last_scale and it > settings.iterations - settings.rgb_iterations
+        last_scale = si == len(scales) - 1
+        n_iter = settings.iterations
+        if last_scale and settings.final_iterations is not None:
+            n_iter = settings.final_iterations
+        for it in range(1, n_iter + 1):
+            state["rgb"] = last_scale and it > n_iter - settings.rgb_iterations
             state["last"] = {}
             rec = {"scale": scale_index, "iteration": it, "size": rig_s.narrow.shape}
             for name, fn in steps.items():
@@ -731,7 +740,7 @@ def deblur(
             history.append(rec)
             say(
                 f"scale {scale_index} ({rig_s.narrow.width}x{rig_s.narrow.height}) iteration "
-                f"{it}/{settings.iterations}: "
+                f"{it}/{n_iter}: "
                 + ", ".join(f"{n} {rec['t_' + n]:.2f}s" for n, _ in steps.items())
                 + f"; {len(state['grid'])} poses, COR "
                 f"{np.round(state['rig'].cor, 3).tolist()} m"
