@@ -76,6 +76,8 @@ def test_registry_has_the_papers_methods():
         "dl-bmd-plain-prior",
         "dl-bmd-prior-focal",
         "dl-bmd-true-cor",
+        "dl-bmd-true-cor-exact",
+        "dl-bmd-true-depth-cor",
     ]
 
 
@@ -124,7 +126,7 @@ def test_blurred_scores_are_the_blurred_psnr(capture):
 def test_pipeline_method_resets_the_cor_and_passes_settings(capture, monkeypatch):
     seen = {}
 
-    def fake_deblur(narrow, wide, rig, *, settings):
+    def fake_deblur(narrow, wide, rig, *, settings, steps=None):
         seen["cor"], seen["settings"] = rig.cor, settings
         from types import SimpleNamespace
 
@@ -283,6 +285,17 @@ def test_dl_bmd_runs_in_quick_mode(capture):
     again = run_methods(capture, ["dl-bmd"], settings=settings)["dl-bmd"]
     assert score(capture, again) == s  # same seed, same numbers
     assert all(np.isfinite(v) for k, v in s.items() if k[1] != "depth_psnr")
+
+
+def test_true_depth_oracle_holds_the_true_depth_and_cor(capture):
+    settings = bench_settings(2.0, quick=True)
+    est = run_methods(capture, ["dl-bmd-true-depth-cor"], settings=settings)
+    est = est["dl-bmd-true-depth-cor"]
+    t = capture.truth
+    np.testing.assert_allclose(est.extra["cor"], t.cor)
+    for z, zt in ((est.depth_narrow, t.depth_narrow), (est.depth_wide, t.depth_wide)):
+        # the truth, moved only by the final centring / registration (a few pixels)
+        assert np.median(np.abs(z - zt) / zt) < 0.01
 
 
 # ----------------------------------------------------------------------- analyses

@@ -29,7 +29,12 @@ evaluation (DESIGN.md §3, "Baselines"):
 
 On request also variants (``"dl-bmd-simplex"``, ``"dl-bmd-roll"``, ...; see
 :data:`METHODS`), among them ``"dl-bmd-true-cor"``: DL-BMD with the COR held
-at the truth (an oracle for what the COR step could give).
+at the truth (an oracle for what the COR step could give),
+``"dl-bmd-true-cor-exact"`` the same with the exact adjoint in the latent step
+(:class:`dualdeblur.blur.WarpAdjoint` is poor far from the optical centre, see
+:func:`nonblind_deblur`), and ``"dl-bmd-true-depth-cor"`` with the depth held
+at the truth as well (what a right depth and COR could give the MDF and latent
+steps).
 
 Every method reports what comes out; nothing here is tuned per method.
 :func:`score` computes the paper's metrics against the truth.
@@ -42,6 +47,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 
+import cv2
 import numpy as np
 
 from ..blur import LensBlur, WarpAdjoint
@@ -56,7 +62,7 @@ from ..metrics import (
     ssim,
     vif,
 )
-from ..pipeline import Settings, deblur
+from ..pipeline import Settings, Steps, deblur
 from ..solve.depth import estimate_depth
 from ..solve.latent import TV_WEIGHT, tv_deblur
 from ..synth import DEFAULT_BLUR_PX, Capture, simulate
@@ -376,7 +382,22 @@ def method_oracle(capture: Capture, settings: Settings) -> Estimate:
     return Estimate(out["narrow"], out["wide"], zn, zw, "pair")
 
 
-def pipeline_method(name: str = "dl-bmd", *, true_cor: bool = False, **overrides) -> MethodFn:
+def _true_depth_step(truth) -> Callable:
+    """A depth step that sets both lenses' depth to the truth at the current scale."""
+
+    def step(state, settings) -> None:
+        for k in LENSES:
+            h, w = state["blurred_grey"][k].shape
+            z = getattr(truth, f"depth_{k}")
+            state["depth"][k] = cv2.resize(z, (w, h), interpolation=cv2.INTER_NEAREST)
+        state["depth_wide_measured"] = np.ones(state["depth"]["wide"].shape, bool)
+
+    return step
+
+
+def pipeline_method(
+    name: str = "dl-bmd", *, true_cor: bool = False, true_depth: bool = False, **overrides
+) -> MethodFn:
     """A method that runs :func:`dualdeblur.pipeline.deblur` with settings overridden.
 
     Parameters
@@ -386,6 +407,11 @@ def pipeline_method(name: str = "dl-bmd", *, true_cor: bool = False, **overrides
     true_cor : bool
         Start the COR at the truth instead of the optical centre (an oracle
         diagnostic: with the COR step off, as by default, it stays there).
+    true_depth : bool
+        Replace the depth step by the true depth of both lenses (resized to
+        each scale; an oracle diagnostic). The centring still moves the
+        latent images, so the held depth is off their gauge by the MDFs'
+        mean pose (a few pixels at depth edges).
     **overrides
         Fields of :class:`dualdeblur.pipeline.Settings` replaced in the base
         settings (e.g. ``prior="none"``, ``estimate_cor=False``,
@@ -403,7 +429,8 @@ def pipeline_method(name: str = "dl-bmd", *, true_cor: bool = False, **overrides
     def run(capture: Capture, settings: Settings) -> Estimate:
         s = replace(settings, **overrides)
         rig = capture.rig.with_cor(_truth(capture).cor) if true_cor else _blind_rig(capture)
-        res = deblur(capture.narrow, capture.wide, rig, settings=s)
+        steps = Steps(depth=_true_depth_step(_truth(capture))) if true_depth else None
+        res = deblur(capture.narrow, capture.wide, rig, settings=s, steps=steps)
         n, w = _rgb(res.narrow), _rgb(res.wide)
         extra = {
             "cor": res.cor,
@@ -455,6 +482,12 @@ METHODS: dict[str, MethodFn] = {
     "dl-bmd-plain-prior": pipeline_method("dl-bmd-plain-prior", prior="plain"),
     "dl-bmd-prior-focal": pipeline_method("dl-bmd-prior-focal", prior_focal=True),
     "dl-bmd-true-cor": pipeline_method("dl-bmd-true-cor", true_cor=True),
+    "dl-bmd-true-cor-exact": pipeline_method(
+        "dl-bmd-true-cor-exact", true_cor=True, fast_adjoint=False
+    ),
+    "dl-bmd-true-depth-cor": pipeline_method(
+        "dl-bmd-true-depth-cor", true_cor=True, true_depth=True, fast_adjoint=False
+    ),
 }
 #: The methods ``table-s1`` runs by default (the paper's table; the others on request).
 TABLE_METHODS = ("blurred", "oracle", "homography", "dl-bmd-noprior", "l0-uniform", "dl-bmd")
