@@ -4,7 +4,8 @@
 
 Runs the pipeline (blind: the COR starts at the optical centre, as in
 ``dualdeblur bench table-s1``) once per ``--settings`` JSON object (``{}`` =
-the defaults) on 3 configurations (narrow-narrow, narrow-wide, wide-wide) x
+the defaults) on 3 configurations (narrow-narrow, narrow-wide, wide-wide;
+``--configs`` picks, ``unconstrained`` adds Table S1's unconstrained protocol) x
 the 3 bundled scenes x ``--seed`` seeds, and prints for each the mean gain
 over the blurred input (dB, both lenses) per configuration, plain, aligned
 (translation) and rotation-aligned, and the narrow depth RMSE (median, max).
@@ -33,6 +34,9 @@ from dualdeblur.bench.harness import (
 from dualdeblur.data import SCENES, load_scene
 
 CONFIGS = ("narrow-narrow", "narrow-wide", "wide-wide")
+#: The unconstrained protocol of Table S1 (narrow-wide, unequal windows, random COR); on
+#: request only (``--configs unconstrained``).
+UNCONSTRAINED = "unconstrained"
 
 
 def main(argv=None):
@@ -41,7 +45,11 @@ def main(argv=None):
     ap.add_argument("--settings", nargs="+", default=["{}"], help="JSON Settings overrides")
     ap.add_argument("--size", type=parse_size, default=(192, 128), help="WxH of both views")
     ap.add_argument(
-        "--configs", nargs="+", default=list(CONFIGS), choices=CONFIGS, help="configurations"
+        "--configs",
+        nargs="+",
+        default=list(CONFIGS),
+        choices=(*CONFIGS, UNCONSTRAINED),
+        help="configurations (and/or the unconstrained protocol)",
     )
     args = ap.parse_args(argv)
     variants = [json.loads(s) for s in args.settings]
@@ -53,7 +61,19 @@ def main(argv=None):
         scene = load_scene(scene_name)
         for config in args.configs:
             for seed in args.seed:
-                cap = make_capture(scene, config=config, seed=seed, size=args.size)
+                if config == UNCONSTRAINED:
+                    cap = make_capture(
+                        scene,
+                        config="narrow-wide",
+                        protocol="unconstrained",
+                        seed=seed,
+                        size=args.size,
+                        blur_px=blur,
+                    )
+                else:
+                    cap = make_capture(
+                        scene, config=config, seed=seed, size=args.size, blur_px=blur
+                    )
                 base = bench_settings(blur, seed=seed)
                 ref = score(cap, run_methods(cap, ["blurred"], settings=base)["blurred"])
                 for i, over in enumerate(variants):
