@@ -6,7 +6,7 @@ from scipy.optimize import nnls
 
 from dualdeblur.blur import LensBlur
 from dualdeblur.camera import Lens, Rig
-from dualdeblur.poses import pose_grid
+from dualdeblur.poses import coarse_basis, pose_grid
 from dualdeblur.solve.mdf import (
     estimate_mdf,
     estimate_mdf_pair,
@@ -135,6 +135,42 @@ def test_tikhonov_constraint_recovers_the_mdf(problem):
         op, img, blurred, border=6, constraint="tikhonov", tikhonov=10.0, tikhonov_threshold=0
     )
     assert (wide > 1e-6).sum() > (w > 1e-6).sum()
+
+
+def test_a_coarse_basis_recovers_an_mdf_it_can_represent(problem):
+    op, img, blurred, true, grid = problem
+    B = coarse_basis(grid, 2.0)
+    # the truth: two coarse nodes, spread over the grid (the basis's own form)
+    v = np.zeros(B.shape[1])
+    v[[10, 11]] = 0.6, 0.4
+    coarse_true = B @ v
+    op2 = LensBlur(op.lens, op.depth, grid.poses, coarse_true, op.cor)
+    b2 = op2.forward(img)
+    w, info = estimate_mdf(op2, img, b2, border=6, basis=B, constraint="tikhonov", tikhonov=1e-4)
+    assert w.sum() == pytest.approx(1.0) and w.min() >= 0
+    assert np.abs(w - coarse_true).sum() < 0.15
+    with pytest.raises(ValueError, match=r"basis must be \(\d+, M\) for a grid of"):
+        estimate_mdf(op, img, blurred, basis=np.ones((3, 2)))
+    with pytest.raises(ValueError, match=r"basis columns must be non-negative and sum to 1"):
+        estimate_mdf(op, img, blurred, basis=2 * B)
+
+
+def test_coarse_basis_is_a_bilinear_spread():
+    from dualdeblur.poses import PoseGrid
+
+    idx = np.stack(np.meshgrid(np.arange(-4, 5), np.arange(-4, 5), [0], indexing="ij"), -1)
+    g = PoseGrid(np.full(3, 1e-3), idx.reshape(-1, 3))
+    B = coarse_basis(g, 2.0)
+    assert B.shape == (81, 25) and B.min() >= 0
+    np.testing.assert_allclose(B.sum(axis=0), 1.0)
+    # an interior node spreads as the tent (1/4, 1/2, 1/4) x (1/4, 1/2, 1/4) over 9 poses
+    centre = np.argmax(B[g.lookup([[0, 0, 0]])[0]])
+    col = B[:, centre].reshape(9, 9)
+    np.testing.assert_allclose(col[3:6, 3:6], np.outer([1, 2, 1], [1, 2, 1]) / 16)
+    # ratio 1: one column per pose
+    assert coarse_basis(g, 1.0).shape == (81, 81)
+    with pytest.raises(ValueError, match=r"ratio must be >= 1, got 0.5"):
+        coarse_basis(g, 0.5)
 
 
 def test_pair_recovers_both_mdfs_and_couples_them(problem):

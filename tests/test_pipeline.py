@@ -198,3 +198,22 @@ def test_final_iterations_set_the_finest_scale_only():
     scales = [h["scale"] for h in res.history]
     assert scales == [2, 2, 1, 1, 1]
     assert [h["rgb"] for h in res.history] == [False, False, False, True, True]
+
+
+def test_mdf_lens_lattice_gives_only_the_shorter_lens_a_coarse_basis(monkeypatch):
+    from dualdeblur import pipeline
+
+    cap = _capture()  # narrow-wide: focal ratio 2
+    seen = []
+    real = pipeline.estimate_mdf
+
+    def spy(op, latent, blurred, **kw):
+        seen.append((op.lens.name, None if kw.get("basis") is None else kw["basis"].shape))
+        return real(op, latent, blurred, **kw)
+
+    monkeypatch.setattr(pipeline, "estimate_mdf", spy)
+    s = Settings(n_scales=1, iterations=1, max_blur_px=6, mdf_lens_lattice=True)
+    deblur(cap.narrow, cap.wide, cap.rig, settings=s)
+    (narrow, nb), (wide, wb) = seen
+    assert (narrow, nb) == ("narrow", None)
+    assert wide == "wide" and wb[1] < wb[0] / 2  # about a quarter of the poses

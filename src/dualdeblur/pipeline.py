@@ -40,7 +40,14 @@ from .blur import LensBlur, MapPool, WarpAdjoint
 from .camera import Rig, check_image_matches
 from .geometry import lens_cor
 from .metrics import align_translation
-from .poses import PoseGrid, carry_support, merge_poses, pose_grid, splat_to_grid
+from .poses import (
+    PoseGrid,
+    carry_support,
+    coarse_basis,
+    merge_poses,
+    pose_grid,
+    splat_to_grid,
+)
 from .solve.cor import estimate_cor
 from .solve.depth import DEFAULT_DEPTH_BOUNDS, estimate_depth
 from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
@@ -114,6 +121,12 @@ class Settings:
     final_iterations : int or None
         Iterations at the finest scale (the RGB ones included); ``None``:
         ``iterations``, the paper's 6.
+    mdf_lens_lattice : bool
+        The MDF step of a lens whose focal length is at least 1.5x shorter
+        than the other's seeks its MDF on a pan/tilt lattice of one pixel of
+        *its own* image motion, spread bilinearly onto the common grid
+        (:func:`dualdeblur.poses.coarse_basis`; ours): the common grid is one
+        pixel on the longer lens, which the shorter one does not resolve.
     tv_weight_intermediate : float
         TV weight of the grey intermediate latent images (ours: 0.02; the
         paper's weight, ``tv_weight``, is used for the final RGB images). A
@@ -208,6 +221,7 @@ class Settings:
     model: str = "dual-lens"
     rgb_iterations: int = 2
     final_iterations: int | None = None
+    mdf_lens_lattice: bool = False
     mdf_max_pixels: int = 20000
     mdf_sampling: str = "uniform"
     mdf_joint: bool = False
@@ -392,6 +406,7 @@ def mdf_step(state, settings):
                 x0=state["mdf"][k],
                 constraint=settings.mdf_constraint,
                 tikhonov=settings.mdf_tikhonov,
+                basis=_lens_basis(state, k) if settings.mdf_lens_lattice else None,
                 **select,
             )
             state["last"][f"mdf_info_{k}"] = info
@@ -407,6 +422,15 @@ def mdf_step(state, settings):
     state["grid"] = new_grid
     if settings.centre:
         state["last"]["centre_shift"] = centre_mdfs(state)
+
+
+def _lens_basis(state, k) -> np.ndarray | None:
+    """:func:`coarse_basis` at lens ``k``'s own pixel step, or None where it is the grid's."""
+    rig = state["rig"]
+    ratio = max(rig.narrow.focal_px, rig.wide.focal_px) / rig.lens(k).focal_px
+    if ratio < 1.5:
+        return None
+    return coarse_basis(state["grid"], ratio)
 
 
 def _prior_focal_factor(rig, lens, other, settings) -> float:

@@ -359,6 +359,7 @@ def estimate_mdf(
     keep_gradients: float = 1.0,
     tikhonov: float = TIKHONOV_WEIGHT,
     tikhonov_threshold: float = TIKHONOV_THRESHOLD,
+    basis=None,
     **select_kw,
 ) -> tuple[np.ndarray, dict]:
     """One MDF step (Eq. S11): the MDF of one lens given its latent image.
@@ -391,6 +392,12 @@ def estimate_mdf(
         (docs/mdf.md, "Blind behaviour").
     tikhonov, tikhonov_threshold : float
         Relative Tikhonov weight and clean-up threshold of ``"tikhonov"``.
+    basis : (N, M) array_like, optional
+        Estimate ``w = basis @ v`` with ``v >= 0`` instead of ``w`` itself:
+        non-negative columns that sum to 1 (each spreads a unit of mass over
+        the grid), e.g. :func:`dualdeblur.poses.coarse_basis` for a lens that
+        resolves the grid only at a coarser step. The Gram system becomes
+        ``basis^T C basis``, ``basis^T d`` (exact), ``sum w = sum v``.
 
     Returns
     -------
@@ -414,6 +421,17 @@ def estimate_mdf(
         raise ValueError(
             f"constraint must be 'simplex', 'lasso' or 'tikhonov', got {constraint!r}"
         )
+    if basis is not None:
+        basis = np.asarray(basis, np.float64)
+        if basis.ndim != 2 or basis.shape[0] != n:
+            raise ValueError(f"basis must be ({n}, M) for a grid of {n} poses, got {basis.shape}")
+        if np.any(basis < 0) or not np.allclose(basis.sum(axis=0), 1.0):
+            raise ValueError("basis columns must be non-negative and sum to 1")
+        C = basis.T @ C @ basis
+        d = basis.T @ d
+        if x0 is not None:  # the coarse weights whose spread is nearest x0 (non-negative)
+            x0 = np.maximum(np.linalg.lstsq(basis, np.asarray(x0, np.float64), rcond=None)[0], 0)
+        n = basis.shape[1]
     if constraint == "tikhonov":
         if tikhonov < 0 or not 0 <= tikhonov_threshold < 1:
             raise ValueError(
@@ -426,6 +444,8 @@ def estimate_mdf(
             w = np.where(w >= tikhonov_threshold * w.max(), w, 0.0)
     else:
         w, info = nonneg_lasso_gram(C, d, lam=lam, x0=x0, simplex=constraint == "simplex")
+    if basis is not None:
+        w = basis @ w
     total = w.sum()
     if total > 0:
         w = w / total
