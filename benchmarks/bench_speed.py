@@ -19,6 +19,11 @@ Usage::
     python benchmarks/bench_speed.py [--repeat 3] [--size 1280x720] [--blur-px 30]
         [--settings JSON [JSON ...]] [--json out.json]
 
+Every run first calls :func:`dualdeblur.allocator.tune_allocator`, as the
+``dualdeblur`` command does; the settings key ``"allocator": "default"`` (not
+a :class:`Settings` field) leaves glibc's allocator as it is, e.g. ``--settings
+'{}' '{"allocator": "default"}'`` to measure what the tuning gives.
+
 With several ``--settings`` the runs interleave and the later settings' times
 are also reported as ratios to the first's in the same round (the machine's
 pace swings by a third between rounds, much less within one).
@@ -69,6 +74,14 @@ def child(size, blur_px, settings_json) -> dict:
     import cv2
     import numpy as np
 
+    options = json.loads(settings_json)
+    allocator = options.pop("allocator", "tuned")
+    if allocator not in ("tuned", "default"):
+        raise ValueError(f"allocator must be 'tuned' or 'default', got {allocator!r}")
+    if allocator == "tuned":  # as the dualdeblur command does at start
+        from dualdeblur.allocator import tune_allocator
+
+        tune_allocator()
     check_before = host_check_ms()
 
     from dualdeblur.bench.harness import make_capture
@@ -105,7 +118,7 @@ def child(size, blur_px, settings_json) -> dict:
         except ValueError as err:
             if "upsample" not in str(err) or factor == 8:
                 raise
-    settings = Settings(**{"max_blur_px": blur_px, **json.loads(settings_json)})
+    settings = Settings(**{"max_blur_px": blur_px, **options})
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t0 = time.perf_counter()
 

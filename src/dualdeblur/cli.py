@@ -914,6 +914,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .allocator import tune_allocator
+
+    tune_allocator()  # reuse freed memory: fresh pages are slow to touch (allocator.py)
     try:
         return args.func(args)
     except (
