@@ -411,6 +411,12 @@ def estimate_mdf(
             raise ValueError(f"prior has {prior.shape[0]} weights but the grid has {n} poses")
     if alpha < 0:
         raise ValueError(f"alpha must be >= 0, got {alpha}")
+    if basis is not None:
+        basis = np.asarray(basis, np.float64)
+        if basis.ndim != 2 or basis.shape[0] != n:
+            raise ValueError(f"basis must be ({n}, M) for a grid of {n} poses, got {basis.shape}")
+        if np.any(basis < 0) or not np.allclose(basis.sum(axis=0), 1.0):
+            raise ValueError("basis columns must be non-negative and sum to 1")
     C, d, sysinfo = mdf_system(
         op, latent, blurred, pixels, keep_gradients=keep_gradients, **select_kw
     )
@@ -422,11 +428,6 @@ def estimate_mdf(
             f"constraint must be 'simplex', 'lasso' or 'tikhonov', got {constraint!r}"
         )
     if basis is not None:
-        basis = np.asarray(basis, np.float64)
-        if basis.ndim != 2 or basis.shape[0] != n:
-            raise ValueError(f"basis must be ({n}, M) for a grid of {n} poses, got {basis.shape}")
-        if np.any(basis < 0) or not np.allclose(basis.sum(axis=0), 1.0):
-            raise ValueError("basis columns must be non-negative and sum to 1")
         C = basis.T @ C @ basis
         d = basis.T @ d
         if x0 is not None:  # the coarse weights whose spread is nearest x0 (non-negative)
