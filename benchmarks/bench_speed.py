@@ -178,10 +178,13 @@ def main(argv=None):
         ap.error("--repeat must be >= 1")
     for text in args.settings:
         try:
-            if not isinstance(json.loads(text), dict):
+            options = json.loads(text)
+            if not isinstance(options, dict):
                 raise ValueError
         except ValueError:
             ap.error(f"--settings must be JSON objects, got {text!r}")
+        if options.get("allocator", "tuned") not in ("tuned", "default"):
+            ap.error(f"--settings: allocator must be 'tuned' or 'default', got {text!r}")
     runs = {text: [] for text in args.settings}
     ratios = {text: [] for text in args.settings[1:]}
     for i in range(args.repeat):

@@ -61,19 +61,18 @@ def main(argv=None):
         scene = load_scene(scene_name)
         for config in args.configs:
             for seed in args.seed:
+                # the unconstrained protocol: a narrow-wide rig with drawn windows and COR
+                rig_config, protocol = (config, "standard")
                 if config == UNCONSTRAINED:
-                    cap = make_capture(
-                        scene,
-                        config="narrow-wide",
-                        protocol="unconstrained",
-                        seed=seed,
-                        size=args.size,
-                        blur_px=blur,
-                    )
-                else:
-                    cap = make_capture(
-                        scene, config=config, seed=seed, size=args.size, blur_px=blur
-                    )
+                    rig_config, protocol = "narrow-wide", "unconstrained"
+                cap = make_capture(
+                    scene,
+                    config=rig_config,
+                    protocol=protocol,
+                    seed=seed,
+                    size=args.size,
+                    blur_px=blur,
+                )
                 base = bench_settings(blur, seed=seed)
                 ref = score(cap, run_methods(cap, ["blurred"], settings=base)["blurred"])
                 for i, over in enumerate(variants):
