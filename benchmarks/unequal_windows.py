@@ -16,6 +16,13 @@ min(T_n w_n, T_w w_w(. - d))`` (ms) over shifts ``d`` of the wide MDF (0.5-px
 bins, narrow pixels), against the windows' overlap: its value at ``d = 0``
 and its peak (value, where), on the MDFs as they are and smoothed by a
 Gaussian of 1 px — a cue for the relative gauge that only sharp MDFs give.
+
+Last, the *depth check* that ``dualdeblur deblur`` warns with
+(:data:`dualdeblur.solve.depth.MISREGISTRATION_PX`): the median flow across the
+baseline between the blurred narrow view and the wide one mapped into it
+(narrow pixels; 0 for a pair related by the baseline alone), with the blurred
+pair's depth RMSE, for the standard (equal windows) and the unconstrained
+capture of each scene and seed.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from dualdeblur.bench.harness import make_capture, pair_depth
 from dualdeblur.blur import LensBlur
 from dualdeblur.data import SCENES, load_scene
 from dualdeblur.metrics import depth_rmse
+from dualdeblur.solve.depth import MISREGISTRATION_PX, estimate_depth
 
 
 def _rmse(cap, narrow, wide) -> float:
@@ -97,6 +105,24 @@ def main(argv=None):
             s0, smax, at = _shared_mass(*dens, sigma)
             cells.append(f"{sigma:.0f}: {s0:.1f}, {smax:.1f} at ({at[0]:+.1f}, {at[1]:+.1f})")
         print(f"{seed} | {overlap:.1f} | " + "; ".join(cells))
+    print(
+        f"scene seed | protocol | blurred pair: flow across the baseline (px; flagged above "
+        f"{MISREGISTRATION_PX:g}), depth RMSE (m)"
+    )
+    for name in SCENES:
+        scene = load_scene(name)
+        for seed in args.seed:
+            for protocol in ("standard", "unconstrained"):
+                cap = make_capture(
+                    scene, config="narrow-wide", protocol=protocol, seed=seed, size=args.size
+                )
+                cross = estimate_depth(cap.narrow, cap.wide, cap.rig).cross_baseline_px
+                print(
+                    f"{name} {seed} | {protocol} | {cross:+.2f}"
+                    f"{' (flagged)' if abs(cross) > MISREGISTRATION_PX else ''}, "
+                    f"{_rmse(cap, cap.narrow, cap.wide):.2f}",
+                    flush=True,
+                )
     return 0
 
 

@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 
@@ -102,6 +103,30 @@ def test_synth_from_image_and_disparity(tmp_path, capsys):
         capsys,
     )
     assert rc == 0, err
+
+
+def test_deblur_warns_when_the_views_are_misregistered(tmp_path, capsys):
+    """A wide view moved across the baseline: the depth is flagged, even with -q."""
+    import cv2
+
+    cap = tmp_path / "cap"
+    assert main(["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(cap)]) == 0
+    wide = cv2.imread(str(cap / "wide.png"), cv2.IMREAD_UNCHANGED)
+    cv2.imwrite(str(cap / "wide.png"), np.roll(wide, 3, axis=0))  # 3 wide px = 6 narrow px
+    out = tmp_path / "res"
+    argv = ["deblur", str(cap), "-o", str(out), "--scales", "1", "--iterations", "1", "-q"]
+    rc, _, err = run(argv, capsys)
+    assert rc == 0, err
+    assert re.fullmatch(
+        r"dualdeblur deblur: warning: the deblurred views are \d+\.\d px apart across the "
+        r"baseline, .* so the depth maps may be wrong\. Check .* rig file\.\n",
+        err,
+    ), err
+    meta = json.loads((out / "result.json").read_text())
+    assert meta["depth_trusted"] is False and abs(meta["depth_misregistration_px"]) > 3
+    rc, stdout, err = run(["evaluate", str(out), "--truth", str(cap / "truth")], capsys)
+    assert rc == 0, err
+    assert "depth check: the result's views were" in stdout and "may be wrong" in stdout
 
 
 @pytest.mark.parametrize(
@@ -241,6 +266,7 @@ def test_deblur_evaluate_round_trip(tmp_path, capsys):
         assert (out / f).is_file(), f
     meta = json.loads((out / "result.json").read_text())
     assert {"cor", "timings_s", "settings", "dualdeblur_version"} <= set(meta)
+    assert meta["depth_trusted"] is True and "warning" not in err
     assert set(meta["timings_s"]) >= {"depth", "cor", "mdf", "latent", "total"}
     rc, stdout, err = run(
         ["evaluate", str(out), "--truth", str(cap / "truth"), "--json", str(tmp_path / "ev.json")],

@@ -5,7 +5,9 @@ import pytest
 from dualdeblur.camera import Lens, Rig
 from dualdeblur.solve.depth import (
     DEFAULT_DEPTH_BOUNDS,
+    MISREGISTRATION_PX,
     DepthEstimate,
+    cross_baseline_shift,
     disparity_from_flow,
     estimate_depth,
     flow_dis,
@@ -67,6 +69,28 @@ def test_disparity_from_flow_is_minus_flow_along_baseline():
     f[..., 0], f[..., 1] = -2.0, 5.0
     assert np.allclose(disparity_from_flow(f, [0.01, 0, 0]), 2.0)
     assert np.allclose(disparity_from_flow(f, [0, -0.03, 0]), 5.0)
+
+
+def test_cross_baseline_shift_is_the_median_flow_turned_from_the_baseline():
+    f = np.zeros((3, 4, 2), np.float32)
+    f[..., 0], f[..., 1] = -2.0, 5.0
+    f[0, 0, 1] = 100.0  # one outlier: a median
+    assert cross_baseline_shift(f, [0.01, 0, 0]) == pytest.approx(5.0)  # +x: vertical flow
+    assert cross_baseline_shift(f, [0, 0.03, 0]) == pytest.approx(2.0)  # +y: -horizontal
+    with pytest.raises(ValueError, match="the baseline has no x/y component"):
+        cross_baseline_shift(f, [0, 0, 0.01])
+
+
+@pytest.mark.parametrize("dy", [0.0, 3.0])
+def test_depth_reports_a_pair_shifted_across_the_baseline(dy):
+    """A pair that differs also across the baseline is flagged by its cross-baseline flow."""
+    rig = equal_rig((0.02, 0, 0))
+    wide = texture(48, 64, seed=4)
+    narrow = shift(wide, 1.6, dy)  # 1 m along the baseline, plus dy across it
+    est = estimate_depth(narrow, wide, rig)
+    # L_n(y) = L_w(y - (d, dy)): the flow narrow -> wide is -(d, dy)
+    assert est.cross_baseline_px == pytest.approx(-dy, abs=0.1)
+    assert (abs(est.cross_baseline_px) > MISREGISTRATION_PX) == (dy > 0)
 
 
 # ----------------------------------------------------------------------- warp

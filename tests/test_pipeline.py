@@ -34,6 +34,18 @@ def test_pipeline_runs_and_returns_a_consistent_result():
     assert "scale 2" in messages[0] and "mdf" in messages[0]
     assert set(res.timings) >= {"depth", "cor", "mdf", "latent", "total"}
     assert res.history[-1]["rgb"] and not res.history[0]["rgb"]
+    # a sharp-enough pair of equal windows: the views agree across the baseline
+    assert np.isfinite(res.depth_misregistration_px) and res.depth_trusted
+    assert res.history[-1]["depth_misregistration_px"] == res.depth_misregistration_px
+
+
+def test_depth_trusted_follows_the_misregistration():
+    from dataclasses import replace
+
+    cap = _capture()
+    res = deblur(cap.narrow, cap.wide, cap.rig, settings=Settings(n_scales=1, iterations=1))
+    for px, trusted in ((0.5, True), (-0.9, True), (1.5, False), (-3.0, False), (np.nan, True)):
+        assert replace(res, depth_misregistration_px=px).depth_trusted is trusted
 
 
 def test_same_seed_same_result():

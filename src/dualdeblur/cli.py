@@ -403,7 +403,9 @@ def _add_deblur(sub):
             "lens, the MDF of each lens and the centre of rotation. Reads CAPTURE_DIR "
             "(narrow.png, wide.png, rig.toml) or --narrow/--wide/--rig, and writes OUT: "
             "narrow.png, wide.png (the input's bit depth), depth_*.npy (metres) and previews, "
-            "mdf_*.npy, poses.npy, result.json (COR, settings, per-stage timings) and report.png. "
+            "mdf_*.npy, poses.npy, result.json (COR, settings, per-stage timings, depth check) "
+            "and report.png. A warning (printed even with -q) flags a depth map made from views "
+            "that disagree across the baseline, as unequal exposure windows make them. "
             "Status: on simulated equal-exposure captures it gains +3.6 dB on average over the "
             "blurred input after alignment (a blind result is defined up to a global pose), "
             "-0.7 dB without it, and little on unequal exposure windows "
@@ -541,6 +543,18 @@ def _read_pair(args):
     return imgs[0], imgs[1], rig, [str(p) for p in paths], depth
 
 
+def depth_warning(misregistration_px: float) -> str:
+    """The warning of ``dualdeblur deblur`` for a depth map it cannot vouch for."""
+    return (
+        f"dualdeblur deblur: warning: the deblurred views are {abs(misregistration_px):.1f} px "
+        "apart across the baseline, where a stereo pair agrees: they sit at different camera "
+        "poses (unequal exposure windows do this: each view sits at the mean pose of its own "
+        "window), and the part of that offset along the baseline is read as disparity, so "
+        "the depth maps may be wrong. Check the exposure windows and the baseline in the rig "
+        "file."
+    )
+
+
 def cmd_deblur(args) -> int:
     from .pipeline import Settings, deblur
     from .results import write_result
@@ -583,6 +597,8 @@ def cmd_deblur(args) -> int:
         bit_depth=bit_depth,
         meta={"inputs": paths},
     )
+    if not res.depth_trusted:  # a warning: printed even with -q
+        print(depth_warning(res.depth_misregistration_px), file=sys.stderr, flush=True)
     t = res.timings
     _log(
         args,
@@ -673,6 +689,9 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
     out["cor_error_m"] = float(
         np.linalg.norm(np.asarray(res["meta"]["cor"]) - np.asarray(meta["cor"]))
     )
+    if "depth_trusted" in res["meta"]:  # results written since the depth check
+        out["depth_trusted"] = bool(res["meta"]["depth_trusted"])
+        out["depth_misregistration_px"] = res["meta"]["depth_misregistration_px"]
     capture = truth_dir.parent
     if all((capture / f).is_file() for f in ("narrow.png", "wide.png", "rig.toml")):
         extra = _blurred_pair_figures(res, capture, truth_dir, masks, border)
@@ -807,6 +826,11 @@ def cmd_evaluate(args) -> int:
             "a translation matches only near the centre of a wide lens): " + ", ".join(cells)
         )
     print(f"COR error: {fig['cor_error_m']:.3f} m")
+    if fig.get("depth_trusted") is False:
+        print(
+            f"depth check: the result's views were {abs(fig['depth_misregistration_px']):.1f} px "
+            "apart across the baseline (result.json: depth_trusted false); its depth may be wrong"
+        )
     if "reblur_rms_255" in fig:
         pair = [f"{k} {fig[k]['depth_rmse_blurred_pair_m']:.3f}" for k in ("narrow", "wide")]
         line = "depth RMSE from the blurred pair (m): " + ", ".join(pair)

@@ -49,7 +49,7 @@ from .poses import (
     splat_to_grid,
 )
 from .solve.cor import estimate_cor
-from .solve.depth import DEFAULT_DEPTH_BOUNDS, estimate_depth
+from .solve.depth import DEFAULT_DEPTH_BOUNDS, MISREGISTRATION_PX, estimate_depth
 from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
 from .solve.mdf import ALPHA_BASE, LAMBDA3, TIKHONOV_WEIGHT, estimate_mdf, estimate_mdf_pair
 from .solve.start import kernel_to_mdf, pan_tilt_jacobian, uniform_start
@@ -302,6 +302,23 @@ class Result:
     final_timings: dict = field(default_factory=dict)  # stage -> s, final scale, last iteration
     history: list = field(default_factory=list)
     settings: Settings | None = None
+    # pixels of the full-size narrow view; NaN if no depth step measured it
+    depth_misregistration_px: float = math.nan
+
+    @property
+    def depth_trusted(self) -> bool:
+        """False when the last depth step saw the two views misregistered across the baseline.
+
+        The views of a stereo pair differ along the baseline only; a shift
+        across it (:attr:`depth_misregistration_px`, the median over the
+        narrow view, full-size pixels) above
+        :data:`dualdeblur.solve.depth.MISREGISTRATION_PX` means they sit at
+        different camera poses (unequal exposure windows, a wrong rig file),
+        and the part of that shift along the baseline was read as disparity:
+        the depth may be wrong (by as much as that part's disparity). True
+        when it was not measured (e.g. ``model="homography"``).
+        """
+        return not abs(self.depth_misregistration_px) > MISREGISTRATION_PX
 
 
 def exposure_overlap(rig: Rig) -> float:
@@ -336,6 +353,8 @@ def depth_step(state, settings):
     )
     state["depth"] = {"narrow": est.narrow, "wide": est.wide}
     state["depth_wide_measured"] = est.wide_measured
+    # in pixels of the full-size narrow view
+    state["depth_misregistration_px"] = est.cross_baseline_px / state["scale"]
 
 
 def cor_step(state, settings):
@@ -702,6 +721,7 @@ def deblur(
         rig_s = replace(rig.scaled(scale), cor=state["rig"].cor if "rig" in state else rig.cor)
         state["rig"] = rig_s
         state["scale_index"] = scale_index
+        state["scale"] = scale
         state["map_pool"] = MapPool()  # new image size: the last scale's maps are freed
         state["blurred"] = {k: _resize(images[k], rig_s.lens(k)) for k in LENSES}
         state["blurred_grey"] = {k: _grey(state["blurred"][k]) for k in LENSES}
@@ -759,7 +779,10 @@ def deblur(
                 timings[name] += dt
                 rec[f"t_{name}"] = dt
             rec.update(
-                n_poses=len(state["grid"]), cor=state["rig"].cor.tolist(), rgb=bool(state["rgb"])
+                n_poses=len(state["grid"]),
+                cor=state["rig"].cor.tolist(),
+                rgb=bool(state["rgb"]),
+                depth_misregistration_px=state.get("depth_misregistration_px"),
             )
             history.append(rec)
             say(
@@ -794,6 +817,7 @@ def deblur(
         final_timings=final,
         history=history,
         settings=settings,
+        depth_misregistration_px=float(state.get("depth_misregistration_px", math.nan)),
     )
 
 

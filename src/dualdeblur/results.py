@@ -8,7 +8,8 @@ Layout::
     depth_wide_measured.png       white where the wide depth comes from stereo
     poses.npy                     (N, 3) rotation vectors of the pose grid (radians)
     mdf_narrow.npy, mdf_wide.npy  (N,) MDFs on those poses
-    result.json                   COR, settings, per-stage timings, history, version
+    result.json                   COR, settings, per-stage timings, history, version,
+                                  depth check (``depth_trusted``, ``depth_misregistration_px``)
     report.png                    blurred vs deblurred crops, MDFs, depth
 """
 
@@ -65,6 +66,8 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
         doc = {
             "dualdeblur_version": __version__,
             "cor": result.cor.tolist(),
+            "depth_trusted": result.depth_trusted,
+            "depth_misregistration_px": _finite_or_none(result.depth_misregistration_px),
             "timings_s": result.timings,
             "final_iteration_timings_s": result.final_timings,
             "settings": settings_dict(result.settings) if result.settings else None,
@@ -82,6 +85,10 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return path
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def _json(o):

@@ -47,7 +47,9 @@ __all__ = [
     "DEFAULT_DIS_PRESET",
     "DIS_PRESETS",
     "FLOW_METHODS",
+    "MISREGISTRATION_PX",
     "DepthEstimate",
+    "cross_baseline_shift",
     "disparity_from_flow",
     "estimate_depth",
     "flow_dis",
@@ -74,6 +76,14 @@ DEFAULT_DIS_PRESET = "medium"
 #: too few levels are left and large disparities are missed, so such images
 #: are upsampled (bicubic) to this size for the flow (docs/depth.md).
 DIS_MIN_SIZE_PX = 256
+
+#: A median flow across the baseline larger than this (pixels of the narrow view
+#: at full size) means the two views are not related by the baseline alone:
+#: stereo reads the rest as disparity and the depth cannot be trusted
+#: (:attr:`DepthEstimate.cross_baseline_px`). The blurred pairs of equal
+#: exposure windows of Table S1 sit within 0.1 px, those of unequal windows
+#: 0.3-4.2 px (docs/depth.md, "Misregistered views").
+MISREGISTRATION_PX = 1.0
 
 #: Names accepted by ``estimate_depth(flow=...)``.
 FLOW_METHODS = ("dis", "dis-medium", "dis-fast", "dis-ultrafast", "tvl1")
@@ -102,12 +112,20 @@ class DepthEstimate:
         Raw disparity along the baseline direction on the narrow grid, before
         clipping and median filtering (``f_n |l_b| / Z`` for a perfect match;
         negative values mean the flow went the wrong way).
+    cross_baseline_px : float, pixels of the narrow grid
+        Median flow across the baseline (:func:`cross_baseline_shift`): 0 for
+        views related by the baseline alone. Views at different camera poses
+        (e.g. unequal exposure windows: each blurred view sits at the mean
+        pose of its own window) are also shifted along the baseline, which
+        stereo cannot tell from disparity; a shift across it above
+        :data:`MISREGISTRATION_PX` flags such a pair.
     """
 
     narrow: np.ndarray
     wide: np.ndarray
     wide_measured: np.ndarray
     disparity: np.ndarray
+    cross_baseline_px: float = 0.0
 
 
 # ----------------------------------------------------------------------- checks
@@ -275,6 +293,15 @@ def _flow_fn(flow) -> FlowFn:
     raise ValueError(f"flow must be one of {', '.join(FLOW_METHODS)} or a callable, got {flow!r}")
 
 
+def _baseline_direction(baseline) -> np.ndarray:
+    """Unit (2,) direction of ``l_b[:2]``; ValueError if it has no x/y component."""
+    b = np.asarray(baseline, np.float64).ravel()[:2]
+    n = float(np.hypot(*b))
+    if not n > 0:
+        raise ValueError("depth needs a baseline: the baseline has no x/y component")
+    return b / n
+
+
 def disparity_from_flow(flow: np.ndarray, baseline) -> np.ndarray:
     """Disparity along the baseline from the flow narrow -> warped wide.
 
@@ -290,13 +317,31 @@ def disparity_from_flow(flow: np.ndarray, baseline) -> np.ndarray:
     (H, W) float32 ndarray, pixels
         ``-flow . l_b[:2] / |l_b[:2]|`` (``flow = -d``, module docstring).
     """
-    b = np.asarray(baseline, np.float64).ravel()[:2]
-    n = float(np.hypot(*b))
-    if not n > 0:
-        raise ValueError("depth needs a baseline: the baseline has no x/y component")
-    u = b / n
+    u = _baseline_direction(baseline)
     f = np.asarray(flow, np.float32)
     return (-(f[..., 0] * u[0] + f[..., 1] * u[1])).astype(np.float32)
+
+
+def cross_baseline_shift(flow: np.ndarray, baseline) -> float:
+    """Median flow across the baseline: how far the views are off the stereo geometry.
+
+    Parameters
+    ----------
+    flow : (H, W, 2) float ndarray, pixels
+        ``(dx, dy)`` with ``L_n(y) = L_w->n(y + flow(y))``.
+    baseline : (3,) or (2,) array_like, metres
+        ``l_b``; only its direction in the image plane is used.
+
+    Returns
+    -------
+    float, pixels
+        Median of ``flow . n`` with ``n`` the baseline direction turned by
+        +90 degrees (``(-u_y, u_x)``: for the default ``+x`` baseline, the
+        vertical flow, positive when the warped wide view sits lower).
+    """
+    u = _baseline_direction(baseline)
+    f = np.asarray(flow, np.float32)
+    return float(np.median(f[..., 1] * u[0] - f[..., 0] * u[1]))
 
 
 # ----------------------------------------------------------------------- depth
@@ -335,7 +380,8 @@ def estimate_depth(
     DepthEstimate
         ``narrow`` (Hn, Wn) and ``wide`` (Hw, Ww) float32 metres (finite,
         within bounds), ``wide_measured`` (Hw, Ww) bool, ``disparity``
-        (Hn, Wn) float32 pixels (raw, along the baseline).
+        (Hn, Wn) float32 pixels (raw, along the baseline),
+        ``cross_baseline_px`` (the views' misregistration across it).
 
     Raises
     ------
@@ -378,7 +424,13 @@ def estimate_depth(
     z = np.clip(z, near, far).astype(np.float32)
 
     z_wide, measured = wide_from_narrow_depth(z, rig, depth_bounds=(near, far))
-    return DepthEstimate(narrow=z, wide=z_wide, wide_measured=measured, disparity=disparity)
+    return DepthEstimate(
+        narrow=z,
+        wide=z_wide,
+        wide_measured=measured,
+        disparity=disparity,
+        cross_baseline_px=cross_baseline_shift(f, b),
+    )
 
 
 def _check_median(median_px) -> int:
