@@ -115,7 +115,7 @@ def test_deblur_warns_when_the_views_are_misregistered(tmp_path, capsys):
     cv2.imwrite(str(cap / "wide.png"), np.roll(wide, 3, axis=0))  # 3 wide px = 6 narrow px
     out = tmp_path / "res"
     argv = ["deblur", str(cap), "-o", str(out), "--scales", "1", "--iterations", "1", "-q"]
-    rc, _, err = run(argv, capsys)
+    rc, _, err = run([*argv, "--edge-prediction"], capsys)
     assert rc == 0, err
     assert re.fullmatch(
         r"dualdeblur deblur: warning: the deblurred views are \d+\.\d px apart across the "
@@ -124,6 +124,7 @@ def test_deblur_warns_when_the_views_are_misregistered(tmp_path, capsys):
     ), err
     meta = json.loads((out / "result.json").read_text())
     assert meta["depth_trusted"] is False and abs(meta["depth_misregistration_px"]) > 3
+    assert meta["settings"]["edge_prediction"] is True  # the flag reaches the settings
     rc, stdout, err = run(["evaluate", str(out), "--truth", str(cap / "truth")], capsys)
     assert rc == 0, err
     assert "depth check: the result's views were" in stdout and "may be wrong" in stdout

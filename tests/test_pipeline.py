@@ -39,6 +39,26 @@ def test_pipeline_runs_and_returns_a_consistent_result():
     assert res.history[-1]["depth_misregistration_px"] == res.depth_misregistration_px
 
 
+@pytest.mark.parametrize("edge_prediction, calls", [(False, 2), (True, 4)])
+def test_edge_prediction_shock_filters_the_mdf_steps_latent(monkeypatch, edge_prediction, calls):
+    """The shock filter starts both latent images; edge prediction also feeds each MDF step."""
+    import dualdeblur.pipeline as P
+
+    seen = []
+
+    def counting(img, **kw):
+        seen.append(kw)
+        return img
+
+    monkeypatch.setattr(P, "shock_filter", counting)
+    cap = _capture()
+    s = Settings(n_scales=1, iterations=1, edge_prediction=edge_prediction)
+    deblur(cap.narrow, cap.wide, cap.rig, settings=s)
+    assert len(seen) == calls
+    if edge_prediction:
+        assert seen[-1] == {"iterations": s.shock_iterations, "sigma": s.shock_sigma}
+
+
 def test_depth_trusted_follows_the_misregistration():
     from dataclasses import replace
 

@@ -478,6 +478,13 @@ def _add_deblur(sub):
         "about 1.6x slower and ~0.1 dB better on average (docs/benchmarks.md, Speed)",
     )
     p.add_argument(
+        "--edge-prediction",
+        action="store_true",
+        help="the MDF step sees the shock-filtered latent image (Cho & Lee 2009; ours, the "
+        "default until 2026-12-15); by default it sees the latent image itself, as the paper "
+        "does (docs/mdf.md)",
+    )
+    p.add_argument(
         "--no-centre",
         dest="centre",
         action="store_false",
@@ -574,6 +581,7 @@ def cmd_deblur(args) -> int:
         start=args.start,
         centre=args.centre,
         register=args.register,
+        edge_prediction=args.edge_prediction,
         max_roll_px=args.max_roll_px,
         latent_pose_merge=args.latent_pose_merge,
         seed=args.seed,

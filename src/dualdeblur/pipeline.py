@@ -132,9 +132,15 @@ class Settings:
         paper's weight, ``tv_weight``, is used for the final RGB images). A
         stronger prior in the intermediate images gives cleaner edges for the
         MDF step.
-    edge_prediction, shock_iterations, shock_sigma, keep_gradients
-        The MDF step sees the shock-filtered latent image, and only its
-        strongest ``keep_gradients`` share of gradients (Cho & Lee 2009).
+    edge_prediction : bool
+        The MDF step sees the shock-filtered latent image (``shock_iterations``,
+        ``shock_sigma``; Cho & Lee 2009; ours). Off (default): it sees the
+        latent image itself, as the paper does (the shock filter only starts
+        the latent images). Measured on 2026-12-15 (docs/mdf.md): level on
+        equal windows, 0.1-0.3 dB better without on unequal ones.
+    keep_gradients : float
+        The MDF step uses only the strongest ``keep_gradients`` share of the
+        latent image's gradients (Cho & Lee 2009).
     fast_adjoint : bool
         The latent step uses :class:`dualdeblur.blur.WarpAdjoint` (forward
         warping for the adjoint: ~16x faster, same PSNR on the oracle).
@@ -239,7 +245,7 @@ class Settings:
     latent_pose_merge: float = 2.0
     final_pose_step: float = 1.0
     fast_adjoint: bool = True
-    edge_prediction: bool = True
+    edge_prediction: bool = False
     shock_iterations: int = 5
     shock_sigma: float = 0.7
     keep_gradients: float = 0.1
