@@ -406,9 +406,9 @@ def _add_deblur(sub):
             "mdf_*.npy, poses.npy, result.json (COR, settings, per-stage timings, depth check) "
             "and report.png. A warning (printed even with -q) flags a depth map made from views "
             "that disagree across the baseline, as unequal exposure windows make them. "
-            "Status: on simulated equal-exposure captures it gains +3.6 dB on average over the "
+            "Status: on simulated equal-exposure captures it gains +3.5 dB on average over the "
             "blurred input after alignment (a blind result is defined up to a global pose), "
-            "-0.7 dB without it, and little on unequal exposure windows "
+            "-0.4 dB without it, and little on unequal exposure windows "
             "(see docs/benchmarks.md)."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
