@@ -79,7 +79,7 @@ DIS_MIN_SIZE_PX = 256
 
 #: A median flow across the baseline larger than this (pixels of the narrow view
 #: at full size) means the two views are not related by the baseline alone:
-#: stereo reads the rest as disparity and the depth cannot be trusted
+#: stereo reads the rest as disparity and the depth may be wrong
 #: (:attr:`DepthEstimate.cross_baseline_px`). The blurred pairs of equal
 #: exposure windows of Table S1 sit within 0.1 px, those of unequal windows
 #: 0.3-4.2 px (docs/depth.md, "Misregistered views").
@@ -118,14 +118,14 @@ class DepthEstimate:
         (e.g. unequal exposure windows: each blurred view sits at the mean
         pose of its own window) are also shifted along the baseline, which
         stereo cannot tell from disparity; a shift across it above
-        :data:`MISREGISTRATION_PX` flags such a pair.
+        :data:`MISREGISTRATION_PX` flags such a pair. NaN if not measured.
     """
 
     narrow: np.ndarray
     wide: np.ndarray
     wide_measured: np.ndarray
     disparity: np.ndarray
-    cross_baseline_px: float = 0.0
+    cross_baseline_px: float = math.nan
 
 
 # ----------------------------------------------------------------------- checks
