@@ -185,6 +185,16 @@ def test_warp_adjoint_approximates_the_exact_adjoint(rng):
     assert w.shape == op.shape
 
 
+def test_remap_points_in_several_remaps_matches_bilinear_sample(rng, monkeypatch):
+    """More points than one remap's map holds (SHRT_MAX rows): split, same samples."""
+    import dualdeblur.blur as B
+
+    monkeypatch.setattr(B, "_REMAP_LAYOUT", (16, 3))  # 48 points per remap
+    img = rng.random((20, 30, 3)).astype(np.float32)
+    pts = rng.uniform(-2, 31, (350, 2))  # 350 points: 8 remaps, the last one partial
+    np.testing.assert_allclose(remap_points(img, pts), bilinear_sample(img, pts), atol=2e-5)
+
+
 def test_remap_points_matches_bilinear_sample(rng):
     # a smooth 2-channel image (like the gradients the MDF step samples)
     img = cv2.GaussianBlur(rng.random((48, 64, 2)).astype(np.float32), (0, 0), 2.0)

@@ -115,6 +115,11 @@ def remap_points(image: np.ndarray, points: np.ndarray) -> np.ndarray:
     return _remap_xy(image, pts[..., 0], pts[..., 1])
 
 
+#: (columns, most rows) of one ``cv2.remap`` of scattered points: both below
+#: SHRT_MAX, OpenCV's limit on a map's sides.
+_REMAP_LAYOUT = (8192, 32766)
+
+
 def _remap_xy(image, mx, my) -> np.ndarray:
     """``cv2.remap`` (bilinear, replicated border) at positions ``(mx, my)`` of any shape."""
     img = np.ascontiguousarray(image, dtype=np.float32)
@@ -134,21 +139,26 @@ def _remap_xy(image, mx, my) -> np.ndarray:
         )
         return out.reshape(lead + chans)
     n = int(np.prod(lead, dtype=np.int64))
-    # OpenCV wants maps narrower than SHRT_MAX: lay the points out in rows of `cols`
-    cols = 8192
-    rows = -(-n // cols)
-    fx = np.zeros(rows * cols, np.float32)
-    fy = np.zeros(rows * cols, np.float32)
-    fx[:n] = np.reshape(mx, -1)
-    fy[:n] = np.reshape(my, -1)
-    out = cv2.remap(
-        img,
-        fx.reshape(rows, cols),
-        fy.reshape(rows, cols),
-        cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_REPLICATE,
-    )
-    return out.reshape((rows * cols,) + chans)[:n].reshape(lead + chans)
+    # OpenCV wants maps narrower and shorter than SHRT_MAX: lay the points out in
+    # rows of `cols`, at most `max_rows` rows per remap
+    cols, max_rows = _REMAP_LAYOUT
+    fx, fy = np.reshape(mx, -1), np.reshape(my, -1)
+    out = np.empty((n,) + chans, np.float32)
+    for a in range(0, n, cols * max_rows):
+        b = min(n, a + cols * max_rows)
+        rows = -(-(b - a) // cols)
+        px = np.zeros(rows * cols, np.float32)
+        py = np.zeros(rows * cols, np.float32)
+        px[: b - a], py[: b - a] = fx[a:b], fy[a:b]
+        part = cv2.remap(
+            img,
+            px.reshape(rows, cols),
+            py.reshape(rows, cols),
+            cv2.INTER_LINEAR,
+            borderMode=cv2.BORDER_REPLICATE,
+        )
+        out[a:b] = part.reshape((rows * cols,) + chans)[: b - a]
+    return out.reshape(lead + chans)
 
 
 def bilinear_splat(values: np.ndarray, points: np.ndarray, shape) -> np.ndarray:
