@@ -433,7 +433,7 @@ def _add_deblur(sub):
         default=None,
         metavar="N",
         help="iterations at the finest scale (default: --iterations); 4 is a faster mode, "
-        "same PSNR on the simulated benchmarks (docs/benchmarks.md, Speed)",
+        "about 0.1 dB lower on the simulated benchmarks (docs/benchmarks.md, Speed)",
     )
     p.add_argument(
         "--max-blur-px",
