@@ -106,6 +106,7 @@ def test_exposure_overlap():
         (dict(latent_pose_merge=0.5), r"latent_pose_merge must be >= 1 \(lattice steps"),
         (dict(final_pose_step=2.0), r"final_pose_step must be in \(0, 1\] \(lattice steps\)"),
         (dict(final_iterations=0), r"final_iterations must be >= 1 or None, got 0"),
+        (dict(prior_overlap_power=-1.0), r"prior_overlap_power must be >= 0, got -1.0"),
     ],
 )
 def test_bad_settings(kwargs, match):
@@ -209,6 +210,21 @@ def test_register_to_input_moves_the_latent_onto_the_blurred_image(small_rig):
         before = np.abs(img - blurred[k])[inner].mean()
         after = np.abs(state["latent"][k] - blurred[k])[inner].mean()
         assert after < 0.35 * before, (k, before, after)
+
+
+def test_prior_weight_follows_the_windows_overlap():
+    from dataclasses import replace
+
+    from dualdeblur.pipeline import _prior_alpha
+
+    cap = _capture()
+    unequal = replace(cap.rig, wide=replace(cap.rig.wide, exposure=(0.025, 0.075)))  # IoU 1/3
+    paper = 5.0 ** ((9 - 2) / 2)  # S2f at scale index 2
+    assert _prior_alpha(cap.rig, 2, Settings()) == pytest.approx(paper)  # equal windows
+    assert _prior_alpha(unequal, 2, Settings(prior="plain")) == pytest.approx(paper)
+    assert _prior_alpha(unequal, 2, Settings(prior_overlap_power=1)) == pytest.approx(paper / 3)
+    assert _prior_alpha(unequal, 2, Settings()) == pytest.approx(paper / 9)  # default power 2
+    assert _prior_alpha(unequal, 2, Settings(prior="none")) == 0.0
 
 
 def test_prior_focal_weights_the_shorter_lens_prior_down_for_the_longer_lens():

@@ -98,7 +98,14 @@ class Settings:
     prior : {"window", "plain", "none"}
         ``"plain"``: the paper's ``alpha ||w_n - w_w||^2``; ``"window"``
         (default): the same, weighted by the exposure windows' overlap
-        (intersection over union, 1 for equal windows); ``"none"``: no prior.
+        (intersection over union, 1 for equal windows, to the power
+        ``prior_overlap_power``); ``"none"``: no prior.
+    prior_overlap_power : float
+        Exponent (>= 0) of the overlap weight of the ``"window"`` prior
+        (ours). 2 (default): on the unconstrained protocol, over seeds 0-3,
+        0.30 dB aligned and 0.48 dB rotation-aligned above 1, and level with
+        no prior at all, which the equal-window blocks need (docs/benchmarks.md,
+        "Window-aware against the paper's plain prior").
     prior_focal : bool
         Weight each lens's prior by ``min(1, (f_other / f_lens)^2)``: the
         longer lens takes the shorter one's coarser MDF as a weaker prior
@@ -220,6 +227,7 @@ class Settings:
     lambda3: float = LAMBDA3
     alpha_base: float = ALPHA_BASE
     prior: str = "window"
+    prior_overlap_power: float = 2.0
     prior_focal: bool = False
     tv_weight: float = TV_WEIGHT
     tv_weight_intermediate: float = 0.02
@@ -264,6 +272,8 @@ class Settings:
             raise ValueError(f"scale_factor must be in (0, 1), got {self.scale_factor}")
         if self.prior not in ("window", "plain", "none"):
             raise ValueError(f"prior must be 'window', 'plain' or 'none', got {self.prior!r}")
+        if not (np.isfinite(self.prior_overlap_power) and self.prior_overlap_power >= 0):
+            raise ValueError(f"prior_overlap_power must be >= 0, got {self.prior_overlap_power}")
         if self.model not in ("dual-lens", "homography"):
             raise ValueError(f"model must be 'dual-lens' or 'homography', got {self.model!r}")
         if self.mdf_constraint not in ("simplex", "tikhonov"):
@@ -386,11 +396,7 @@ def cor_step(state, settings):
 
 def mdf_step(state, settings):
     grid = state["grid"]
-    alpha = 0.0
-    if settings.prior != "none":
-        alpha = settings.alpha_base ** ((9 - state["scale_index"]) / 2.0)
-        if settings.prior == "window":
-            alpha *= exposure_overlap(state["rig"])
+    alpha = _prior_alpha(state["rig"], state["scale_index"], settings)
     select = dict(
         max_pixels=settings.mdf_max_pixels,
         fraction=settings.mdf_fraction,
@@ -447,6 +453,20 @@ def mdf_step(state, settings):
     state["grid"] = new_grid
     if settings.centre:
         state["last"]["centre_shift"] = centre_mdfs(state)
+
+
+def _prior_alpha(rig, scale_index: int, settings) -> float:
+    """DL-prior weight of the MDF step at ``scale_index`` (1 = full size).
+
+    ``alpha_base^((9 - i) / 2)`` (S2f), times the windows' overlap to the
+    power ``prior_overlap_power`` for the ``"window"`` prior; 0 for ``"none"``.
+    """
+    if settings.prior == "none":
+        return 0.0
+    alpha = settings.alpha_base ** ((9 - scale_index) / 2.0)
+    if settings.prior == "window":
+        alpha *= exposure_overlap(rig) ** settings.prior_overlap_power
+    return alpha
 
 
 def _lens_basis(state, k) -> np.ndarray | None:
