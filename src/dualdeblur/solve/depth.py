@@ -340,8 +340,8 @@ def cross_baseline_shift(flow: np.ndarray, baseline) -> float:
         vertical flow, positive when the warped wide view sits lower).
     """
     u = _baseline_direction(baseline)
-    f = np.asarray(flow, np.float32)
-    return float(np.median(f[..., 1] * u[0] - f[..., 0] * u[1]))
+    # flow . n = -(the "disparity" along n)
+    return -float(np.median(disparity_from_flow(flow, (-u[1], u[0]))))
 
 
 # ----------------------------------------------------------------------- depth
