@@ -8,7 +8,9 @@ the defaults) on 3 configurations (narrow-narrow, narrow-wide, wide-wide;
 ``--configs`` picks, ``unconstrained`` adds Table S1's unconstrained protocol) x
 the 3 bundled scenes x ``--seed`` seeds, and prints for each the mean gain
 over the blurred input (dB, both lenses) per configuration, plain, aligned
-(translation) and rotation-aligned, and the narrow depth RMSE (median, max).
+(translation), rotation-aligned and pose-aligned (the true pose about the true
+COR, :func:`dualdeblur.metrics.align_pose`), and the narrow depth RMSE
+(median, max).
 For choosing a setting on seeds that are *not* the acceptance's (0, 1): e.g. ::
 
     python benchmarks/settings_grid.py --seed 2 3 --settings '{}' '{"alpha_base": 3}'
@@ -32,6 +34,9 @@ from dualdeblur.bench.harness import (
     score,
 )
 from dualdeblur.data import SCENES, load_scene
+
+#: Gains printed per configuration, in this order.
+SCORES = ("psnr", "psnr_aligned", "psnr_rotation_aligned", "psnr_pose_aligned")
 
 CONFIGS = ("narrow-narrow", "narrow-wide", "wide-wide")
 #: The unconstrained protocol of Table S1 (narrow-wide, unequal windows, random COR); on
@@ -79,7 +84,7 @@ def main(argv=None):
                     fn = pipeline_method("dl-bmd", **over)
                     sc = score(cap, run_methods(cap, {"v": fn}, settings=base)["v"])
                     for lens in ("narrow", "wide"):
-                        for m in ("psnr", "psnr_aligned", "psnr_rotation_aligned"):
+                        for m in SCORES:
                             g = sc[(lens, m)] - ref[(lens, m)]
                             gains[i].setdefault((config, m), []).append(g)
                             gains[i].setdefault(("all", m), []).append(g)
@@ -91,17 +96,12 @@ def main(argv=None):
     cols = [*args.configs, "all"]
     print(
         "settings | "
-        + " | ".join(f"{c} plain / aligned / rotation-aligned" for c in cols)
+        + " | ".join(f"{c} plain / aligned / rotation-aligned / pose-aligned" for c in cols)
         + " | depth med / max"
     )
     for over, g, d in zip(variants, gains, depth, strict=True):
         mean = {k: float(np.mean(v)) for k, v in g.items()}
-        cells = [
-            " / ".join(
-                f"{mean[(c, m)]:+.2f}" for m in ("psnr", "psnr_aligned", "psnr_rotation_aligned")
-            )
-            for c in cols
-        ]
+        cells = [" / ".join(f"{mean[(c, m)]:+.2f}" for m in SCORES) for c in cols]
         tail = f" | {np.median(d):.2f} / {max(d):.2f}"
         print(f"{json.dumps(over)} | " + " | ".join(cells) + tail)
     return 0

@@ -9,7 +9,10 @@ for it to be higher with the DL prior than without. For every method this
 prints, per block and over all the blocks asked for, the mean over captures
 and both lenses of ``PSNR(method) - PSNR(blurred)``, plain and after
 alignment (``psnr_aligned``: a translation; ``psnr_rotation_aligned``: a camera
-rotation, :func:`dualdeblur.metrics.align_rotation`), and the number of (capture, lens) pairs. Rows
+rotation, :func:`dualdeblur.metrics.align_rotation`; ``psnr_pose_aligned``: a
+camera pose about the true COR with the true depth,
+:func:`dualdeblur.metrics.align_pose`; left out where a file lacks it), and the
+number of (capture, lens) pairs. Rows
 of the files are matched on (config, scene, seed, lens); a method missing on
 a capture is left out of that capture.
 """
@@ -23,7 +26,7 @@ from collections import defaultdict
 import numpy as np
 
 #: The image metrics whose gains are printed.
-METRICS = ("psnr", "psnr_aligned", "psnr_rotation_aligned")
+METRICS = ("psnr", "psnr_aligned", "psnr_rotation_aligned", "psnr_pose_aligned")
 
 
 def load(paths):

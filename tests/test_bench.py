@@ -91,7 +91,15 @@ def test_oracle_beats_the_blurred_input(capture):
     assert set(s["blurred"]) == {
         (lens, m)
         for lens in ("narrow", "wide")
-        for m in ("psnr", "psnr_aligned", "psnr_rotation_aligned", "ssim", "ifc", "vif")
+        for m in (
+            "psnr",
+            "psnr_aligned",
+            "psnr_rotation_aligned",
+            "psnr_pose_aligned",
+            "ssim",
+            "ifc",
+            "vif",
+        )
     } | {("narrow", m) for m in ("depth_psnr", "depth_rmse", "bad_pixel_ratio")}
     e = est["blurred"]
     assert isinstance(e, Estimate) and e.depth_source == "pair"
@@ -199,8 +207,8 @@ def test_table_s1_quick_writes_its_files(tmp_path):
     assert {r["method"] for r in rows} == set(methods)
     assert {r["config"] for r in rows} == {"narrow-wide", "unconstrained"}
     assert {r["metric"] for r in rows} >= {"psnr", "ifc", "vif", "ssim", "depth_psnr"}
-    # 2 captures x 2 methods x (2 lenses x 6 image metrics + 3 depth metrics)
-    assert len(rows) == 2 * 2 * 15
+    # 2 captures x 2 methods x (2 lenses x 7 image metrics + 3 depth metrics)
+    assert len(rows) == 2 * 2 * 17
     md = (out / "table_s1.md").read_text()
     assert "| l0-uniform |" in md and "N-W narrow PSNR/IFC/VIF" in md and "Unc. depth PSNR" in md
     assert "Quick mode" in md

@@ -294,6 +294,11 @@ def test_deblur_evaluate_round_trip(tmp_path, capsys):
     for k in ("narrow", "wide"):
         assert ev[k]["psnr_rotation_aligned"] >= ev[k]["psnr"] - 0.05
         assert ev[k]["psnr_rotation_aligned_blurred"] >= ev[k]["psnr_blurred"] - 0.05
+    # and after the best pose about the true COR (truth.json), with the true depth
+    assert "pose-aligned PSNR (after the best camera pose about the true COR" in stdout
+    for k in ("narrow", "wide"):
+        assert ev[k]["psnr_pose_aligned"] >= ev[k]["psnr"] - 0.05
+        assert ev[k]["psnr_pose_aligned_blurred"] >= ev[k]["psnr_blurred"] - 0.05
     # the floor: the truth through the same operator explains most of the blur
     assert "the truth reblurred the same way" in stdout
     from dualdeblur.data import read_image

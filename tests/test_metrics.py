@@ -441,3 +441,41 @@ def test_rotation_alignment_undoes_a_camera_rotation_that_a_translation_cannot()
         align_rotation(ref, ref, np.eye(2))
     with pytest.raises(ValueError, match=r"leaves nothing inside a 60-pixel border"):
         align_rotation(ref, ref, K, border=60)
+
+
+def test_pose_alignment_undoes_a_pose_about_a_far_cor_that_a_rotation_cannot():
+    from scipy.ndimage import gaussian_filter
+
+    from dualdeblur.blur import LensBlur
+    from dualdeblur.camera import Lens
+    from dualdeblur.metrics import align_pose, align_rotation, psnr_pose_aligned
+
+    rng = np.random.default_rng(4)
+    ref = gaussian_filter(rng.random((96, 128, 3)), (1.5, 1.5, 0)).astype(np.float32)
+    lens = Lens.from_mm35(128, 96, 16.0)
+    K = lens.K
+    depth = np.full((96, 128), 4.0, np.float32)
+    depth[:, 40:90] = 0.5  # a near layer: parallax of the COR's translation
+    cor = np.array([0.25, -0.2, 0.3])  # metres, as far as the unconstrained protocol draws
+    true = np.array([0.01, -0.02, 0.005])
+    # the view at pose `true` about the COR, as the simulator renders it (Eq. 4)
+    op = LensBlur(lens, depth, true[None], np.ones(1), cor)
+    moved = np.stack([op.forward(ref[..., i]) for i in range(3)], axis=2)
+    aligned, rotvec = align_pose(moved, ref, K, depth=depth, cor=cor, border=10)
+    np.testing.assert_allclose(rotvec, true, atol=1e-3)
+    pose = psnr_pose_aligned(moved, ref, K, depth, cor, border=10)
+    assert pose == pytest.approx(psnr(aligned, ref, border=10))
+    rot = psnr(align_rotation(moved, ref, K, border=10)[0], ref, border=10)
+    assert pose > rot + 2  # a homography misses the parallax
+    # without a COR it is the rotation alignment
+    np.testing.assert_array_equal(
+        align_pose(moved, ref, K, border=10)[0], align_rotation(moved, ref, K, border=10)[0]
+    )
+    # beyond max_shift (the median pixel moves ~1.5 px) it is not trusted: back as is
+    same, r0 = align_pose(moved, ref, K, depth=depth, cor=cor, border=10, max_shift=1.0)
+    np.testing.assert_array_equal(r0, 0)
+    np.testing.assert_array_equal(same, moved)
+    with pytest.raises(ValueError, match=r"align_pose with a cor needs the reference's depth"):
+        align_pose(moved, ref, K, cor=cor)
+    with pytest.raises(ValueError, match=r"depth must be \(96, 128\) like the images"):
+        align_pose(moved, ref, K, depth=depth[:10], cor=cor)

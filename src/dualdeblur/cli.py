@@ -650,7 +650,15 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
     """Figures of a result folder against a truth folder (see ``dualdeblur evaluate``)."""
     from .camera import read_rig
     from .data import read_image
-    from .metrics import depth_rmse, psnr, psnr_aligned, psnr_rotation_aligned, ssim
+    from .geometry import lens_cor
+    from .metrics import (
+        depth_rmse,
+        psnr,
+        psnr_aligned,
+        psnr_pose_aligned,
+        psnr_rotation_aligned,
+        ssim,
+    )
     from .results import read_result
 
     truth_dir = Path(truth_dir)
@@ -660,9 +668,11 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
     masks = np.load(truth_dir / "masks.npz")
     rig_file = truth_dir.parent / "rig.toml"
     rig = read_rig(rig_file) if rig_file.is_file() else None
+    meta = json.loads((truth_dir / "truth.json").read_text())
     out = {}
     for k in ("narrow", "wide"):
         sharp = read_image(truth_dir / f"{k}.png")
+        z = np.load(truth_dir / f"depth_{k}.npy")
         if sharp.shape != res[k].shape:
             raise CLIError(
                 f"{result_dir}/{k}.png is {res[k].shape[1]}x{res[k].shape[0]} but "
@@ -675,7 +685,10 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
         }
         if rig is not None:
             K = rig.lens(k).K
+            # the true pose about the true COR, with the true depth (align_pose)
+            cor = lens_cor(meta["cor"], rig.lens_baseline(k))
             row["psnr_rotation_aligned"] = psnr_rotation_aligned(res[k], sharp, K, border=border)
+            row["psnr_pose_aligned"] = psnr_pose_aligned(res[k], sharp, K, z, cor, border=border)
         blurred = truth_dir.parent / f"{k}.png"
         if blurred.is_file():
             b = read_image(blurred)
@@ -684,16 +697,17 @@ def evaluate(result_dir, truth_dir, *, border: int = 8) -> dict:
             row["psnr_aligned_blurred"] = psnr_aligned(b, sharp, border=border)
             if rig is not None:
                 row["psnr_rotation_aligned_blurred"] = psnr_rotation_aligned(
-                    b, sharp, rig.lens(k).K, border=border
+                    b, sharp, K, border=border
                 )
-        z = np.load(truth_dir / f"depth_{k}.npy")
+                row["psnr_pose_aligned_blurred"] = psnr_pose_aligned(
+                    b, sharp, K, z, cor, border=border
+                )
         seen = ~masks[f"disoccluded_{k}"] if f"disoccluded_{k}" in masks.files else None
         row["depth_rmse_m"] = depth_rmse(res[f"depth_{k}"], z, mask=seen, border=border)
         field = Path(result_dir) / "depth_wide_measured.png"
         if k == "wide" and field.is_file():
             row.update(_field_split(res["depth_wide"], z, read_image(field) > 0.5, seen, border))
         out[k] = row
-    meta = json.loads((truth_dir / "truth.json").read_text())
     out["cor_error_m"] = float(
         np.linalg.norm(np.asarray(res["meta"]["cor"]) - np.asarray(meta["cor"]))
     )
@@ -832,6 +846,16 @@ def cmd_evaluate(args) -> int:
         print(
             "rotation-aligned PSNR (after the best camera rotation K R K^-1: the global pose "
             "a translation matches only near the centre of a wide lens): " + ", ".join(cells)
+        )
+    if all("psnr_pose_aligned" in fig[k] for k in ("narrow", "wide")):
+        cells = [
+            f"{k} {fig[k]['psnr_pose_aligned']:.2f} "
+            f"(blurred {fig[k].get('psnr_pose_aligned_blurred', np.nan):.2f})"
+            for k in ("narrow", "wide")
+        ]
+        print(
+            "pose-aligned PSNR (after the best camera pose about the true COR, with the true "
+            "depth: the rotation's parallax too): " + ", ".join(cells)
         )
     print(f"COR error: {fig['cor_error_m']:.3f} m")
     if fig.get("depth_trusted") is False:

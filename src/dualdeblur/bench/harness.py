@@ -51,6 +51,7 @@ import cv2
 import numpy as np
 
 from ..blur import LensBlur, WarpAdjoint
+from ..geometry import lens_cor
 from ..metrics import (
     bad_pixel_ratio,
     depth_psnr,
@@ -58,6 +59,7 @@ from ..metrics import (
     ifc,
     psnr,
     psnr_aligned,
+    psnr_pose_aligned,
     psnr_rotation_aligned,
     ssim,
     vif,
@@ -94,7 +96,15 @@ LENSES = ("narrow", "wide")
 #: the image border, which is not part of the scene.
 BORDER = 8
 #: Image metrics per lens, in the order of the tables.
-IMAGE_METRICS = ("psnr", "psnr_aligned", "psnr_rotation_aligned", "ssim", "ifc", "vif")
+IMAGE_METRICS = (
+    "psnr",
+    "psnr_aligned",
+    "psnr_rotation_aligned",
+    "psnr_pose_aligned",
+    "ssim",
+    "ifc",
+    "vif",
+)
 #: Depth metrics of the narrow view: PSNR (dB, peak = true depth range), RMSE
 #: (metres) and the share of pixels off by more than 5 % of the true depth.
 DEPTH_METRICS = ("depth_psnr", "depth_rmse", "bad_pixel_ratio")
@@ -583,6 +593,10 @@ def score(capture: Capture, estimate: Estimate, *, border: int = BORDER) -> dict
         out[(k, "psnr_aligned")] = psnr_aligned(e, r, border=border)
         K = capture.rig.lens(k).K
         out[(k, "psnr_rotation_aligned")] = psnr_rotation_aligned(e, r, K, border=border)
+        # the true pose about the true COR, with the true depth (a blind gauge, far COR)
+        cor = lens_cor(t.cor, capture.rig.lens_baseline(k))
+        z = getattr(t, f"depth_{k}")
+        out[(k, "psnr_pose_aligned")] = psnr_pose_aligned(e, r, K, z, cor, border=border)
         out[(k, "ssim")] = ssim(e, r, border=border)
         out[(k, "ifc")] = ifc(e, r, border=border)
         out[(k, "vif")] = vif(e, r, border=border)
