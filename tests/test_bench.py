@@ -76,6 +76,8 @@ def test_registry_has_the_papers_methods():
         "dl-bmd-plain-prior",
         "dl-bmd-prior-focal",
         "dl-bmd-true-cor",
+        "dl-bmd-cor",
+        "dl-bmd-cor-compensated",
         "dl-bmd-true-cor-exact",
         "dl-bmd-true-depth-cor",
     ]

@@ -330,6 +330,10 @@ def test_deblur_evaluate_round_trip(tmp_path, capsys):
             r"img.png is 96x64 but .*rig.toml says",
         ),
         (["evaluate", "{tmp}/full", "--truth", "{tmp}/full"], r"not a truth folder"),
+        (
+            ["deblur", "{tmp}/full", "--cor-compensate", "-o", "{tmp}/o"],
+            r"--cor-compensate acts on the COR step: give --estimate-cor too",
+        ),
     ],
 )
 def test_deblur_and_evaluate_errors(tmp_path, capsys, argv, match):

@@ -107,6 +107,7 @@ def test_exposure_overlap():
         (dict(final_pose_step=2.0), r"final_pose_step must be in \(0, 1\] \(lattice steps\)"),
         (dict(final_iterations=0), r"final_iterations must be >= 1 or None, got 0"),
         (dict(prior_overlap_power=-1.0), r"prior_overlap_power must be >= 0, got -1.0"),
+        (dict(mdf_threshold=1.0), r"mdf_threshold must be in \[0, 1\), got 1.0"),
     ],
 )
 def test_bad_settings(kwargs, match):

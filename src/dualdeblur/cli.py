@@ -454,6 +454,13 @@ def _add_deblur(sub):
         "captures it drifts and makes the images worse (docs/benchmarks.md)",
     )
     p.add_argument(
+        "--cor-compensate",
+        action="store_true",
+        help="with --estimate-cor: hold each lens's motion at its median depth as the MDFs "
+        "were fitted, so the COR step sees only the depth-dependent part of a change of COR "
+        "(ours; measured worse in the blind pipeline so far, docs/benchmarks.md)",
+    )
+    p.add_argument(
         "--start",
         choices=("shock", "uniform"),
         default="shock",
@@ -567,6 +574,8 @@ def cmd_deblur(args) -> int:
     from .results import write_result
     from .synth import prepare_output
 
+    if args.cor_compensate and not args.estimate_cor:
+        raise CLIError("--cor-compensate acts on the COR step: give --estimate-cor too")
     prepare_output(args.output).rmdir()  # refuse an existing output before any work
     narrow, wide, rig, paths, bit_depth = _read_pair(args)
     if args.cor is not None:
@@ -578,6 +587,7 @@ def cmd_deblur(args) -> int:
         max_blur_px=args.max_blur_px,
         prior=args.prior,
         estimate_cor=args.estimate_cor,
+        cor_compensate=args.cor_compensate,
         start=args.start,
         centre=args.centre,
         register=args.register,

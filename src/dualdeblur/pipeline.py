@@ -51,7 +51,14 @@ from .poses import (
 from .solve.cor import estimate_cor
 from .solve.depth import DEFAULT_DEPTH_BOUNDS, MISREGISTRATION_PX, estimate_depth
 from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
-from .solve.mdf import ALPHA_BASE, LAMBDA3, TIKHONOV_WEIGHT, estimate_mdf, estimate_mdf_pair
+from .solve.mdf import (
+    ALPHA_BASE,
+    LAMBDA3,
+    TIKHONOV_THRESHOLD,
+    TIKHONOV_WEIGHT,
+    estimate_mdf,
+    estimate_mdf_pair,
+)
 from .solve.start import kernel_to_mdf, pan_tilt_jacobian, uniform_start
 
 __all__ = [
@@ -119,6 +126,10 @@ class Settings:
         (motorcycle capture: to z = +0.32 m at its first call, truth -0.20 m)
         and the MDFs degrade after it (docs/mdf.md). A right COR is worth
         3.7 dB on the narrow view even non-blind (``dualdeblur bench cor``).
+    cor_compensate : bool
+        In the COR step, hold each lens's motion at its median depth as the
+        MDFs were fitted and let only the depth-dependent part of a change of
+        COR act (:func:`dualdeblur.solve.cor.compensating_poses`). Ours.
     model : {"dual-lens", "homography"}
         ``"homography"`` is a normal camera (``l_b = l_c = 0``, no depth:
         Remarks 1-3); it skips the depth and COR steps.
@@ -186,6 +197,10 @@ class Settings:
         ``mdf_tikhonov`` and Pan et al.'s clean-up (default; ours, measured
         better than the simplex with the pan/tilt grid, docs/mdf.md) or the
         probability simplex.
+    mdf_threshold : float
+        Pan et al.'s clean-up of the ``"tikhonov"`` step: weights below
+        ``mdf_threshold * max`` are set to 0 before normalising
+        (:data:`dualdeblur.solve.mdf.TIKHONOV_THRESHOLD`).
     support_threshold, support_dilation
         MDF weights below ``support_threshold * max`` are dropped; the support
         kept for the next estimate is dilated by ``support_dilation`` steps.
@@ -232,6 +247,7 @@ class Settings:
     tv_weight: float = TV_WEIGHT
     tv_weight_intermediate: float = 0.02
     estimate_cor: bool = False
+    cor_compensate: bool = False
     model: str = "dual-lens"
     rgb_iterations: int = 2
     final_iterations: int | None = None
@@ -241,6 +257,7 @@ class Settings:
     mdf_joint: bool = False
     mdf_constraint: str = "tikhonov"
     mdf_tikhonov: float = TIKHONOV_WEIGHT
+    mdf_threshold: float = TIKHONOV_THRESHOLD
     mdf_fraction: float = 0.3
     cor_max_pixels: int = 60000
     support_threshold: float = 0.02
@@ -280,6 +297,8 @@ class Settings:
             raise ValueError(
                 f"mdf_constraint must be 'simplex' or 'tikhonov', got {self.mdf_constraint!r}"
             )
+        if not 0 <= self.mdf_threshold < 1:
+            raise ValueError(f"mdf_threshold must be in [0, 1), got {self.mdf_threshold}")
         if self.start not in ("shock", "uniform"):
             raise ValueError(f"start must be 'shock' or 'uniform', got {self.start!r}")
         if self.max_poses is not None and self.max_poses < 1:
@@ -389,6 +408,7 @@ def cor_step(state, settings):
         state["rig"].cor,
         max_pixels=settings.cor_max_pixels,
         max_nfev=settings.cor_max_nfev,
+        compensate=settings.cor_compensate,
     )
     state["rig"] = state["rig"].with_cor(cor)
     state["last"]["cor_info"] = info
@@ -437,6 +457,7 @@ def mdf_step(state, settings):
                 x0=state["mdf"][k],
                 constraint=settings.mdf_constraint,
                 tikhonov=settings.mdf_tikhonov,
+                tikhonov_threshold=settings.mdf_threshold,
                 basis=_lens_basis(state, k) if settings.mdf_lens_lattice else None,
                 **select,
             )

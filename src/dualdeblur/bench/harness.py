@@ -34,7 +34,8 @@ at the truth (an oracle for what the COR step could give),
 (:class:`dualdeblur.blur.WarpAdjoint` is poor far from the optical centre, see
 :func:`nonblind_deblur`), and ``"dl-bmd-true-depth-cor"`` with the depth held
 at the truth as well (what a right depth and COR could give the MDF and latent
-steps).
+steps); ``"dl-bmd-cor"`` runs the paper's COR step, ``"dl-bmd-cor-compensated"``
+the compensated one (``Settings.cor_compensate``).
 
 Every method reports what comes out; nothing here is tuned per method.
 :func:`score` computes the paper's metrics against the truth.
@@ -492,6 +493,10 @@ METHODS: dict[str, MethodFn] = {
     "dl-bmd-plain-prior": pipeline_method("dl-bmd-plain-prior", prior="plain"),
     "dl-bmd-prior-focal": pipeline_method("dl-bmd-prior-focal", prior_focal=True),
     "dl-bmd-true-cor": pipeline_method("dl-bmd-true-cor", true_cor=True),
+    "dl-bmd-cor": pipeline_method("dl-bmd-cor", estimate_cor=True),
+    "dl-bmd-cor-compensated": pipeline_method(
+        "dl-bmd-cor-compensated", estimate_cor=True, cor_compensate=True
+    ),
     "dl-bmd-true-cor-exact": pipeline_method(
         "dl-bmd-true-cor-exact", true_cor=True, fast_adjoint=False
     ),
