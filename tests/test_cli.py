@@ -231,6 +231,13 @@ def test_help(cmd):
     assert out.returncode == 0 and "usage: dualdeblur" in out.stdout
 
 
+def test_python_m_dualdeblur_is_the_command():
+    out = subprocess.run(
+        [sys.executable, "-m", "dualdeblur", "demo", "--help"], capture_output=True, text=True
+    )
+    assert out.returncode == 0 and "usage: dualdeblur demo" in out.stdout
+
+
 def test_deblur_evaluate_round_trip(tmp_path, capsys):
     cap = tmp_path / "cap"
     assert main(["synth", "--scene", "layers-coffee", *SMALL, "-q", "-o", str(cap)]) == 0
