@@ -281,6 +281,7 @@ def test_ablation_quick_writes_its_files(tmp_path, monkeypatch):
     )
     md = (out / "ablation.md").read_text()
     assert "W/o prior, W/o COR" in md and "| Depth (narrow view) |" in md
+    assert "| Pose-aligned PSNR narrow |" in md and "| COR error (m) |" in md
     assert "22.39" in md  # the thesis' numbers for reference
     with pytest.raises(ValueError, match="prior must be 'window' or 'plain'"):
         tables.ablation(tmp_path / "ab2", quick=True, prior="none")

@@ -604,6 +604,14 @@ def _ablation_markdown(means, rows, fns, scenes, seeds, size, blur, quick, prior
             "Aligned PSNR wide",
             lambda n: means.get((n, c, "wide", "psnr_aligned"), float("nan")),
         ),
+        row(
+            "Pose-aligned PSNR narrow",
+            lambda n: means.get((n, c, "narrow", "psnr_pose_aligned"), float("nan")),
+        ),
+        row(
+            "Pose-aligned PSNR wide",
+            lambda n: means.get((n, c, "wide", "psnr_pose_aligned"), float("nan")),
+        ),
         row("SSIM narrow", lambda n: means.get((n, c, "narrow", "ssim"), float("nan")), 3),
         row("SSIM wide", lambda n: means.get((n, c, "wide", "ssim"), float("nan")), 3),
         row(
@@ -634,7 +642,9 @@ def _ablation_markdown(means, rows, fns, scenes, seeds, size, blur, quick, prior
         f"{size[0]}x{size[1]} px, largest blur {blur:.1f} px on the narrow lens, exposure "
         "overlap 10-100 % and COR in a +-30 cm cube drawn per seed. 'W/ prior' is "
         f"`Settings(prior={prior!r})`; 'W/o COR' keeps the COR at the optical centre. "
-        f"Metrics after cropping {BORDER} px from every side."
+        f"Metrics after cropping {BORDER} px from every side; 'aligned' after the best "
+        "translation, 'pose-aligned' after the best camera pose about the true COR with the "
+        "true depth (a blind estimate is defined up to a global pose)."
         + (" **Quick mode: a smoke test, not a measurement.**" if quick else ""),
         "",
         markdown_table(header, table),
