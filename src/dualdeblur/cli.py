@@ -828,6 +828,21 @@ def _blurred_pair_figures(res, capture, truth_dir, masks, border) -> dict:
     return out
 
 
+#: ``evaluate``'s lines of PSNR after a camera alignment: (figure, label).
+_ALIGNED_LINES = (
+    (
+        "psnr_rotation_aligned",
+        "rotation-aligned PSNR (after the best camera rotation K R K^-1: the global pose a "
+        "translation matches only near the centre of a wide lens)",
+    ),
+    (
+        "psnr_pose_aligned",
+        "pose-aligned PSNR (after the best camera pose about the true COR, with the true "
+        "depth: the rotation's parallax too)",
+    ),
+)
+
+
 def cmd_evaluate(args) -> int:
     if args.json is not None and args.json.exists():
         raise CLIError(f"{args.json} already exists; choose another file")
@@ -847,26 +862,13 @@ def cmd_evaluate(args) -> int:
         "aligned PSNR: after the best sub-pixel translation (a blind estimate is defined "
         "up to a global pose)"
     )
-    if all("psnr_rotation_aligned" in fig[k] for k in ("narrow", "wide")):
-        cells = [
-            f"{k} {fig[k]['psnr_rotation_aligned']:.2f} "
-            f"(blurred {fig[k].get('psnr_rotation_aligned_blurred', np.nan):.2f})"
-            for k in ("narrow", "wide")
-        ]
-        print(
-            "rotation-aligned PSNR (after the best camera rotation K R K^-1: the global pose "
-            "a translation matches only near the centre of a wide lens): " + ", ".join(cells)
-        )
-    if all("psnr_pose_aligned" in fig[k] for k in ("narrow", "wide")):
-        cells = [
-            f"{k} {fig[k]['psnr_pose_aligned']:.2f} "
-            f"(blurred {fig[k].get('psnr_pose_aligned_blurred', np.nan):.2f})"
-            for k in ("narrow", "wide")
-        ]
-        print(
-            "pose-aligned PSNR (after the best camera pose about the true COR, with the true "
-            "depth: the rotation's parallax too): " + ", ".join(cells)
-        )
+    for key, label in _ALIGNED_LINES:
+        if all(key in fig[k] for k in ("narrow", "wide")):
+            cells = [
+                f"{k} {fig[k][key]:.2f} (blurred {fig[k].get(key + '_blurred', np.nan):.2f})"
+                for k in ("narrow", "wide")
+            ]
+            print(label + ": " + ", ".join(cells))
     print(f"COR error: {fig['cor_error_m']:.3f} m")
     if fig.get("depth_trusted") is False:
         print(

@@ -801,19 +801,24 @@ def align_pose(
     def residual(u):
         return (warp(ge, u)[inner] - gr[inner]).ravel()
 
-    # start: the translation (row, col) that phase correlation finds, as a pan/tilt;
-    # the warp samples the estimate at the moved pixel, so it should move the centre by -shift
-    _, shift = _translation_peak(e, r, max_shift)
-    jac = np.empty((2, 2))
-    for a in range(2):
-        u = np.zeros(3)
-        u[a] = 1.0
-        jac[:, a] = centre_of(u) - c[:2]
-    u0 = np.zeros(3)
-    u0[:2] = np.linalg.solve(jac, -np.asarray(shift)[::-1])
-    if cor is not None:  # refine the rotation about the optical centre (the parallax is smaller)
-        _, rot = align_pose(e, r, K, max_shift=max_shift, border=border)
-        u0 = rot * f if rot.any() else u0
+    # start: with a COR, the rotation about the optical centre (the parallax is the smaller
+    # part); else (or if that is not trusted) the translation (row, col) that phase
+    # correlation finds, as a pan/tilt: the warp samples the estimate at the moved pixel,
+    # so it should move the centre by -shift
+    rot = np.zeros(3)
+    if cor is not None:
+        rot = align_pose(e, r, K, max_shift=max_shift, border=border)[1]
+    if rot.any():
+        u0 = rot * f
+    else:
+        _, shift = _translation_peak(e, r, max_shift)
+        jac = np.empty((2, 2))
+        for a in range(2):
+            u = np.zeros(3)
+            u[a] = 1.0
+            jac[:, a] = centre_of(u) - c[:2]
+        u0 = np.zeros(3)
+        u0[:2] = np.linalg.solve(jac, -np.asarray(shift)[::-1])
     # remap samples at 1/32 px (OpenCV's INTER_TAB_SIZE): a smaller difference step is flat
     step = 0.02 if cor is None else 0.1
     fit = least_squares(residual, u0, method="trf", diff_step=step, xtol=1e-6, max_nfev=60)
