@@ -48,7 +48,7 @@ from .poses import (
     pose_grid,
     splat_to_grid,
 )
-from .solve.cor import estimate_cor
+from .solve.cor import estimate_cor, median_depth
 from .solve.depth import DEFAULT_DEPTH_BOUNDS, MISREGISTRATION_PX, estimate_depth
 from .solve.latent import TV_WEIGHT, shock_filter, tv_deblur
 from .solve.mdf import (
@@ -560,9 +560,7 @@ def centre_mdfs(state) -> np.ndarray:
 
 def _centre_depth_and_cor(depth_map, rig, k) -> tuple[float, np.ndarray]:
     """Median finite depth of a lens (metres, ``inf`` if none) and its COR in its frame."""
-    z = depth_map[np.isfinite(depth_map)]
-    depth = float(np.median(z)) if z.size else math.inf
-    return depth, lens_cor(rig.cor, rig.lens_baseline(k))
+    return median_depth(depth_map), lens_cor(rig.cor, rig.lens_baseline(k))
 
 
 def register_to_input(state) -> np.ndarray:

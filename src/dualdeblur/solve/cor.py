@@ -32,6 +32,7 @@ __all__ = [
     "compensating_poses",
     "estimate_cor",
     "gradient_features",
+    "median_depth",
 ]
 
 #: Box for the COR (metres, each axis): a hand-held camera turns about a point
@@ -75,7 +76,8 @@ def bin_mask(features, *, bins=(8, 8), fraction: float = 0.25, border: int = 0) 
     return mask
 
 
-def _median_depth(depth) -> float:
+def median_depth(depth) -> float:
+    """Median of the finite values of a depth map (metres; ``inf`` if there are none)."""
     z = np.asarray(depth, np.float64)
     z = z[np.isfinite(z)]
     return float(np.median(z)) if z.size else float("inf")
@@ -204,7 +206,7 @@ def estimate_cor(
         mask = bin_mask(gb, bins=bins, fraction=fraction, border=border)
         data[k] = (poses[act], w[act], gb[:, mask], mask, deps[k], images[k]["latent"])
 
-    pivots = {k: _median_depth(deps[k]) for k in ("narrow", "wide")}
+    pivots = {k: median_depth(deps[k]) for k in ("narrow", "wide")}
     active = {k: np.asarray(mdfs[k], np.float64) > 0 for k in ("narrow", "wide")}
 
     def residual(c):
