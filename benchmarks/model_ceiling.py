@@ -19,19 +19,21 @@ prints the mean pose-aligned PSNR gain over the blurred input
   20 ADMM iterations;
 - ``dl-bmd``: the blind pipeline (``bench`` settings);
 - ``dl-bmd-true-mdf``: the same pipeline with its MDF step replaced by the
-  true MDF (roll dropped) at every scale, splatted on the scale's lattice.
+  true MDF (roll dropped) at every scale, splatted on the scale's lattice;
+- ``dl-bmd-true-mdf-cor``: that, with the COR held at the truth (and the
+  exact adjoint in the latent step).
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import numpy as np
 
 from dualdeblur.bench.harness import (
     BORDER,
     DEFAULT_SIZE,
-    Estimate,
     _blind_rig,
     _rgb,
     bench_settings,
@@ -100,7 +102,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", default="motorcycle,layers-coffee,layers-astronaut")
     ap.add_argument("--protocols", default="standard,unconstrained")
     args = ap.parse_args(argv)
-    names = [*NONBLIND, "dl-bmd", "dl-bmd-true-mdf"]
+    names = [*NONBLIND, "dl-bmd", "dl-bmd-true-mdf", "dl-bmd-true-mdf-cor"]
     totals = {}
     for proto in args.protocols.split(","):
         for scene_name in args.scenes.split(","):
@@ -121,15 +123,17 @@ def main(argv=None) -> int:
                 s = bench_settings(blur_for_size(DEFAULT_SIZE), seed=seed)
                 est = run_methods(cap, ["dl-bmd"], settings=s)["dl-bmd"]
                 out["dl-bmd"] = [gain(cap, k, getattr(est, k)) for k in LENSES]
-                res = deblur(
-                    cap.narrow,
-                    cap.wide,
-                    _blind_rig(cap),
-                    settings=s,
-                    steps=Steps(mdf=true_mdf_step(t)),
-                )
-                e2 = Estimate(_rgb(res.narrow), _rgb(res.wide), res.depth_narrow, res.depth_wide)
-                out["dl-bmd-true-mdf"] = [gain(cap, k, getattr(e2, k)) for k in LENSES]
+                steps = Steps(mdf=true_mdf_step(t))
+                for name, rig, s_ in (
+                    ("dl-bmd-true-mdf", _blind_rig(cap), s),
+                    (
+                        "dl-bmd-true-mdf-cor",
+                        cap.rig.with_cor(t.cor),
+                        replace(s, fast_adjoint=False),
+                    ),
+                ):
+                    res = deblur(cap.narrow, cap.wide, rig, settings=s_, steps=steps)
+                    out[name] = [gain(cap, k, _rgb(getattr(res, k))) for k in LENSES]
                 for n in names:
                     totals.setdefault((proto, n), []).extend(out[n])
                 print(
