@@ -21,7 +21,9 @@ prints the mean pose-aligned PSNR gain over the blurred input
 - ``dl-bmd-true-mdf``: the same pipeline with its MDF step replaced by the
   true MDF (roll dropped) at every scale, splatted on the scale's lattice;
 - ``dl-bmd-true-mdf-cor``: that, with the COR held at the truth (and the
-  exact adjoint in the latent step).
+  exact adjoint in the latent step);
+- ``dl-bmd-true-mdf-roll``: ``dl-bmd-true-mdf`` with the true MDF's roll
+  kept (and a pose grid with roll, ``max_roll_px=None``).
 """
 
 from __future__ import annotations
@@ -63,14 +65,19 @@ def _pan_tilt(poses) -> np.ndarray:
     return p
 
 
-def true_mdf_step(truth):
-    """An MDF step that sets both MDFs to the truth's (roll dropped) on the scale's lattice."""
-    poses = _pan_tilt(truth.poses)
+def true_mdf_step(truth, *, roll: bool = False):
+    """An MDF step that sets both MDFs to the truth's on the scale's lattice.
+
+    The roll is dropped unless ``roll``; the lattice is the cells around the
+    true poses (trilinear splatting).
+    """
+    poses = np.array(truth.poses, np.float64) if roll else _pan_tilt(truth.poses)
+    axes = 3 if roll else 2
+    corners = [np.array(o) for o in np.ndindex(*([2] * axes + [1] * (3 - axes)))]
 
     def step(state, settings) -> None:
         step_ = state["grid"].step
         base = np.floor(poses / step_).astype(np.int64)
-        corners = [np.array(o) for o in ((0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0))]
         grid = PoseGrid(step_, np.unique(np.concatenate([base + o for o in corners]), axis=0))
         for k in LENSES:
             w = splat_to_grid(poses, getattr(truth, f"mdf_{k}"), grid)
@@ -102,7 +109,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", default="motorcycle,layers-coffee,layers-astronaut")
     ap.add_argument("--protocols", default="standard,unconstrained")
     args = ap.parse_args(argv)
-    names = [*NONBLIND, "dl-bmd", "dl-bmd-true-mdf", "dl-bmd-true-mdf-cor"]
+    names = [*NONBLIND, "dl-bmd", "dl-bmd-true-mdf", "dl-bmd-true-mdf-cor", "dl-bmd-true-mdf-roll"]
     totals = {}
     for proto in args.protocols.split(","):
         for scene_name in args.scenes.split(","):
@@ -131,7 +138,10 @@ def main(argv=None) -> int:
                         cap.rig.with_cor(t.cor),
                         replace(s, fast_adjoint=False),
                     ),
+                    ("dl-bmd-true-mdf-roll", _blind_rig(cap), replace(s, max_roll_px=None)),
                 ):
+                    if name == "dl-bmd-true-mdf-roll":
+                        steps = Steps(mdf=true_mdf_step(t, roll=True))
                     res = deblur(cap.narrow, cap.wide, rig, settings=s_, steps=steps)
                     out[name] = [gain(cap, k, _rgb(getattr(res, k))) for k in LENSES]
                 for n in names:
