@@ -130,18 +130,18 @@ def main(argv=None) -> int:
                 s = bench_settings(blur_for_size(DEFAULT_SIZE), seed=seed)
                 est = run_methods(cap, ["dl-bmd"], settings=s)["dl-bmd"]
                 out["dl-bmd"] = [gain(cap, k, getattr(est, k)) for k in LENSES]
-                steps = Steps(mdf=true_mdf_step(t))
-                for name, rig, s_ in (
-                    ("dl-bmd-true-mdf", _blind_rig(cap), s),
+                blind = _blind_rig(cap)
+                for name, rig, s_, roll in (
+                    ("dl-bmd-true-mdf", blind, s, False),
                     (
                         "dl-bmd-true-mdf-cor",
                         cap.rig.with_cor(t.cor),
                         replace(s, fast_adjoint=False),
+                        False,
                     ),
-                    ("dl-bmd-true-mdf-roll", _blind_rig(cap), replace(s, max_roll_px=None)),
+                    ("dl-bmd-true-mdf-roll", blind, replace(s, max_roll_px=None), True),
                 ):
-                    if name == "dl-bmd-true-mdf-roll":
-                        steps = Steps(mdf=true_mdf_step(t, roll=True))
+                    steps = Steps(mdf=true_mdf_step(t, roll=roll))
                     res = deblur(cap.narrow, cap.wide, rig, settings=s_, steps=steps)
                     out[name] = [gain(cap, k, _rgb(getattr(res, k))) for k in LENSES]
                 for n in names:
