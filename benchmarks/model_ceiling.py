@@ -23,7 +23,12 @@ prints the mean pose-aligned PSNR gain over the blurred input
 - ``dl-bmd-true-mdf-cor``: that, with the COR held at the truth (and the
   exact adjoint in the latent step);
 - ``dl-bmd-true-mdf-roll``: ``dl-bmd-true-mdf`` with the true MDF's roll
-  kept (and a pose grid with roll, ``max_roll_px=None``).
+  kept (and a pose grid with roll, ``max_roll_px=None``);
+- ``dl-bmd-true-mdf-roll-cor``: both, the true MDF with its roll and the COR
+  at the truth: what the blind loop's depth and latent steps make of a
+  perfect MDF and COR.
+
+``--variants`` picks some of them.
 """
 
 from __future__ import annotations
@@ -34,7 +39,6 @@ from dataclasses import replace
 import numpy as np
 
 from dualdeblur.bench.harness import (
-    BORDER,
     DEFAULT_SIZE,
     _blind_rig,
     _rgb,
@@ -42,11 +46,10 @@ from dualdeblur.bench.harness import (
     blur_for_size,
     make_capture,
     nonblind_deblur,
+    pose_aligned_psnr,
     run_methods,
 )
 from dualdeblur.data import load_scene
-from dualdeblur.geometry import lens_cor
-from dualdeblur.metrics import psnr_pose_aligned
 from dualdeblur.pipeline import LENSES, Steps, centre_mdfs, deblur
 from dualdeblur.poses import PoseGrid, splat_to_grid
 
@@ -91,16 +94,43 @@ def true_mdf_step(truth, *, roll: bool = False):
 
 def gain(capture, k, image) -> float:
     """Pose-aligned PSNR of ``image`` minus the blurred view's, lens ``k`` (dB)."""
+    blurred = getattr(capture, k)
+    return pose_aligned_psnr(capture, k, image) - pose_aligned_psnr(capture, k, blurred)
+
+
+#: The blind loop with the true MDF: (COR held at the truth, roll kept) per variant.
+TRUE_MDF = {
+    "dl-bmd-true-mdf": (False, False),
+    "dl-bmd-true-mdf-cor": (True, False),
+    "dl-bmd-true-mdf-roll": (False, True),
+    "dl-bmd-true-mdf-roll-cor": (True, True),
+}
+VARIANTS = (*NONBLIND, "dl-bmd", *TRUE_MDF)
+
+
+def run_variant(name, capture, settings) -> list[float]:
+    """Pose-aligned gains (narrow, wide) of one variant on one capture (dB)."""
     t = capture.truth
-    K = capture.rig.lens(k).K
-    z = getattr(t, f"depth_{k}")
-    cor = lens_cor(t.cor, capture.rig.lens_baseline(k))
-    ref = getattr(t, k)
-
-    def score(x):
-        return psnr_pose_aligned(x, ref, K, z, cor, border=BORDER)
-
-    return score(image) - score(getattr(capture, k))
+    if name in NONBLIND:
+        kw = NONBLIND[name]
+        opts = {"fast_adjoint": kw.get("fast_adjoint", False)}
+        if "max_iter" in kw:
+            opts["max_iter"] = kw["max_iter"]
+        if kw.get("roll", True) is False:
+            opts["poses"] = _pan_tilt(t.poses)
+        if kw.get("cor0"):
+            opts["cor"] = np.zeros(3)
+        return [gain(capture, k, nonblind_deblur(capture, k, **opts)) for k in LENSES]
+    if name == "dl-bmd":
+        est = run_methods(capture, ["dl-bmd"], settings=settings)["dl-bmd"]
+        return [gain(capture, k, getattr(est, k)) for k in LENSES]
+    true_cor, roll = TRUE_MDF[name]
+    rig = capture.rig.with_cor(t.cor) if true_cor else _blind_rig(capture)
+    # the exact adjoint with a far COR (WarpAdjoint is poor there); a roll axis with roll
+    s = replace(settings, fast_adjoint=not true_cor, max_roll_px=None if roll else 0.0)
+    steps = Steps(mdf=true_mdf_step(t, roll=roll))
+    res = deblur(capture.narrow, capture.wide, rig, settings=s, steps=steps)
+    return [gain(capture, k, _rgb(getattr(res, k))) for k in LENSES]
 
 
 def main(argv=None) -> int:
@@ -108,42 +138,24 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, nargs="+", default=[0, 1])
     ap.add_argument("--scenes", default="motorcycle,layers-coffee,layers-astronaut")
     ap.add_argument("--protocols", default="standard,unconstrained")
+    ap.add_argument(
+        "--variants",
+        default=",".join(VARIANTS),
+        help=f"comma-separated, of {', '.join(VARIANTS)} (default all)",
+    )
     args = ap.parse_args(argv)
-    names = [*NONBLIND, "dl-bmd", "dl-bmd-true-mdf", "dl-bmd-true-mdf-cor", "dl-bmd-true-mdf-roll"]
+    names = args.variants.split(",")
+    unknown = sorted(set(names) - set(VARIANTS))
+    if unknown:
+        ap.error(f"unknown variants {unknown}; choose from {', '.join(VARIANTS)}")
     totals = {}
     for proto in args.protocols.split(","):
         for scene_name in args.scenes.split(","):
             scene = load_scene(scene_name)
             for seed in args.seed:
                 cap = make_capture(scene, config="narrow-wide", protocol=proto, seed=seed)
-                t = cap.truth
-                out = {}
-                for name, kw in NONBLIND.items():
-                    opts = {"fast_adjoint": kw.get("fast_adjoint", False)}
-                    if "max_iter" in kw:
-                        opts["max_iter"] = kw["max_iter"]
-                    if kw.get("roll", True) is False:
-                        opts["poses"] = _pan_tilt(t.poses)
-                    if kw.get("cor0"):
-                        opts["cor"] = np.zeros(3)
-                    out[name] = [gain(cap, k, nonblind_deblur(cap, k, **opts)) for k in LENSES]
                 s = bench_settings(blur_for_size(DEFAULT_SIZE), seed=seed)
-                est = run_methods(cap, ["dl-bmd"], settings=s)["dl-bmd"]
-                out["dl-bmd"] = [gain(cap, k, getattr(est, k)) for k in LENSES]
-                blind = _blind_rig(cap)
-                for name, rig, s_, roll in (
-                    ("dl-bmd-true-mdf", blind, s, False),
-                    (
-                        "dl-bmd-true-mdf-cor",
-                        cap.rig.with_cor(t.cor),
-                        replace(s, fast_adjoint=False),
-                        False,
-                    ),
-                    ("dl-bmd-true-mdf-roll", blind, replace(s, max_roll_px=None), True),
-                ):
-                    steps = Steps(mdf=true_mdf_step(t, roll=roll))
-                    res = deblur(cap.narrow, cap.wide, rig, settings=s_, steps=steps)
-                    out[name] = [gain(cap, k, _rgb(getattr(res, k))) for k in LENSES]
+                out = {n: run_variant(n, cap, s) for n in names}
                 for n in names:
                     totals.setdefault((proto, n), []).extend(out[n])
                 print(

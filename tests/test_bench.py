@@ -21,6 +21,7 @@ from dualdeblur.bench.harness import (
     check_size,
     make_capture,
     pipeline_method,
+    pose_aligned_psnr,
     run_methods,
     score,
 )
@@ -107,6 +108,22 @@ def test_oracle_beats_the_blurred_input(capture):
     assert isinstance(e, Estimate) and e.depth_source == "pair"
     assert e.narrow.shape == capture.narrow.shape and e.depth_narrow.shape == QUICK_SIZE[::-1]
     assert e.seconds >= 0
+
+
+def test_pose_aligned_psnr_scores_the_truth_above_the_blur(capture):
+    blurred = run_methods(capture, ["blurred"], settings=bench_settings(5.0, quick=True))
+    s = score(capture, blurred["blurred"])
+    for lens in ("narrow", "wide"):
+        b = pose_aligned_psnr(capture, lens, getattr(capture, lens))
+        assert b == pytest.approx(s[(lens, "psnr_pose_aligned")])
+        assert pose_aligned_psnr(capture, lens, getattr(capture.truth, lens)) > b + 10.0
+
+
+def test_pose_aligned_psnr_needs_the_truth(capture):
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="needs a simulated capture with truth"):
+        pose_aligned_psnr(replace(capture, truth=None), "narrow", capture.narrow)
 
 
 def test_oracle_beats_blurred_with_a_far_cor_and_unequal_windows(scene):

@@ -81,6 +81,8 @@ DEFAULT_BASELINE = (0.015, 0.0, 0.0)
 DEFAULT_COR = (0.0, 0.10, -0.20)
 #: Default exposure window (s) of both lenses.
 DEFAULT_EXPOSURE = (0.0, 0.05)
+#: Half-width of the unconstrained protocol's COR cube, metres (thesis §5.5.2: +-30 cm).
+UNCONSTRAINED_COR_HALF_WIDTH = 0.30
 #: Default largest blur on the narrow lens (pixels).
 DEFAULT_BLUR_PX = 15.0
 #: Default noise standard deviation, grey levels of 255.
@@ -141,7 +143,7 @@ def unconstrained_setup(rng, exposure_time: float = DEFAULT_EXPOSURE[1]):
     else:
         ns = tw - inter
         en, ew = (ns, ns + tn), (0.0, tw)
-    cor = rng.uniform(-0.30, 0.30, 3)
+    cor = rng.uniform(-UNCONSTRAINED_COR_HALF_WIDTH, UNCONSTRAINED_COR_HALF_WIDTH, 3)
     return en, ew, cor, overlap
 
 

@@ -569,6 +569,34 @@ def run_methods(
 
 
 # ----------------------------------------------------------------------- scores
+def pose_aligned_psnr(capture: Capture, which: str, image, *, border: int = BORDER) -> float:
+    """PSNR of one lens's image after the best camera pose about the true COR (dB).
+
+    :func:`dualdeblur.metrics.psnr_pose_aligned` against the truth's view of
+    lens ``which``, with its true depth and the true COR in that lens's frame:
+    the score of a blind estimate, defined up to a global pose (docs/metrics.md).
+
+    Parameters
+    ----------
+    capture : Capture
+        With truth.
+    which : {"narrow", "wide"}
+    image : (H, W, 3) float ndarray in [0, 1]
+        The lens's full-size image (an estimate, or the blurred view itself).
+    border : int, pixels
+        Cropped from every side first.
+
+    Returns
+    -------
+    float
+    """
+    t = _truth(capture)
+    cor = lens_cor(t.cor, capture.rig.lens_baseline(which))
+    K = capture.rig.lens(which).K
+    z = getattr(t, f"depth_{which}")
+    return psnr_pose_aligned(image, getattr(t, which), K, z, cor, border=border)
+
+
 def score(capture: Capture, estimate: Estimate, *, border: int = BORDER) -> dict:
     """The paper's metrics of one estimate against the truth.
 
@@ -598,10 +626,7 @@ def score(capture: Capture, estimate: Estimate, *, border: int = BORDER) -> dict
         out[(k, "psnr_aligned")] = psnr_aligned(e, r, border=border)
         K = capture.rig.lens(k).K
         out[(k, "psnr_rotation_aligned")] = psnr_rotation_aligned(e, r, K, border=border)
-        # the true pose about the true COR, with the true depth (a blind gauge, far COR)
-        cor = lens_cor(t.cor, capture.rig.lens_baseline(k))
-        z = getattr(t, f"depth_{k}")
-        out[(k, "psnr_pose_aligned")] = psnr_pose_aligned(e, r, K, z, cor, border=border)
+        out[(k, "psnr_pose_aligned")] = pose_aligned_psnr(capture, k, e, border=border)
         out[(k, "ssim")] = ssim(e, r, border=border)
         out[(k, "ifc")] = ifc(e, r, border=border)
         out[(k, "vif")] = vif(e, r, border=border)
