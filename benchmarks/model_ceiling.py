@@ -26,7 +26,15 @@ prints the mean pose-aligned PSNR gain over the blurred input
   kept (and a pose grid with roll, ``max_roll_px=None``);
 - ``dl-bmd-true-mdf-roll-cor``: both, the true MDF with its roll and the COR
   at the truth: what the blind loop's depth and latent steps make of a
-  perfect MDF and COR.
+  perfect MDF and COR;
+- ``dl-bmd-true-cor-blind-final``: ``dl-bmd-true-mdf-cor`` with the blind
+  MDF step at the finest scale, started from the true MDF of the scale
+  above, the finest scale's settings those of the coarser ones
+  (:data:`FINAL_AS_COARSE`): whether the truth is a fixed point of the
+  finest scale's alternation (it is not if the gain falls below
+  ``dl-bmd-true-mdf-cor``'s);
+- ``dl-bmd-true-cor-blind-final-gentle``: that with the gentler finest-scale
+  settings :data:`FINAL_GENTLE` (``Settings.final_*``).
 
 ``--variants`` picks some of them.
 """
@@ -50,8 +58,22 @@ from dualdeblur.bench.harness import (
     run_methods,
 )
 from dualdeblur.data import load_scene
-from dualdeblur.pipeline import LENSES, Steps, centre_mdfs, deblur
+from dualdeblur.pipeline import LENSES, Steps, centre_mdfs, deblur, mdf_step
 from dualdeblur.poses import PoseGrid, splat_to_grid
+
+#: The finest scale's settings of ``dl-bmd-true-cor-blind-final``: those of
+#: the coarser scales (the defaults until 2026-12-15).
+FINAL_AS_COARSE = {
+    "final_keep_gradients": None,
+    "final_mdf_threshold": None,
+    "final_tv_weight_intermediate": None,
+}
+#: ... and of ``dl-bmd-true-cor-blind-final-gentle``.
+FINAL_GENTLE = {
+    "final_keep_gradients": 0.3,
+    "final_mdf_threshold": 0.0,
+    "final_tv_weight_intermediate": 0.0025,
+}
 
 NONBLIND = {
     "oracle": {},
@@ -98,12 +120,20 @@ def gain(capture, k, image) -> float:
     return pose_aligned_psnr(capture, k, image) - pose_aligned_psnr(capture, k, blurred)
 
 
-#: The blind loop with the true MDF: (COR held at the truth, roll kept) per variant.
+#: The blind loop with the true MDF: COR held at the truth, roll kept, and
+#: the blind MDF step at the finest scale (from the true MDF of the scale
+#: above) with these Settings overrides (``None``: the true MDF throughout).
 TRUE_MDF = {
-    "dl-bmd-true-mdf": (False, False),
-    "dl-bmd-true-mdf-cor": (True, False),
-    "dl-bmd-true-mdf-roll": (False, True),
-    "dl-bmd-true-mdf-roll-cor": (True, True),
+    "dl-bmd-true-mdf": {"cor": False, "roll": False},
+    "dl-bmd-true-mdf-cor": {"cor": True, "roll": False},
+    "dl-bmd-true-mdf-roll": {"cor": False, "roll": True},
+    "dl-bmd-true-mdf-roll-cor": {"cor": True, "roll": True},
+    "dl-bmd-true-cor-blind-final": {"cor": True, "roll": False, "blind_final": FINAL_AS_COARSE},
+    "dl-bmd-true-cor-blind-final-gentle": {
+        "cor": True,
+        "roll": False,
+        "blind_final": FINAL_GENTLE,
+    },
 }
 VARIANTS = (*NONBLIND, "dl-bmd", *TRUE_MDF)
 
@@ -124,12 +154,19 @@ def run_variant(name, capture, settings) -> list[float]:
     if name == "dl-bmd":
         est = run_methods(capture, ["dl-bmd"], settings=settings)["dl-bmd"]
         return [gain(capture, k, getattr(est, k)) for k in LENSES]
-    true_cor, roll = TRUE_MDF[name]
-    rig = capture.rig.with_cor(t.cor) if true_cor else _blind_rig(capture)
+    v = TRUE_MDF[name]
+    rig = capture.rig.with_cor(t.cor) if v["cor"] else _blind_rig(capture)
     # the exact adjoint with a far COR (WarpAdjoint is poor there); a roll axis with roll
-    s = replace(settings, fast_adjoint=not true_cor, max_roll_px=None if roll else 0.0)
-    steps = Steps(mdf=true_mdf_step(t, roll=roll))
-    res = deblur(capture.narrow, capture.wide, rig, settings=s, steps=steps)
+    s = replace(settings, fast_adjoint=not v["cor"], max_roll_px=None if v["roll"] else 0.0)
+    mdf = true_mdf_step(t, roll=v["roll"])
+    if v.get("blind_final") is not None:
+        s = replace(s, **v["blind_final"])
+        truth_step = mdf
+
+        def mdf(state, settings_):
+            (mdf_step if state["scale_index"] == 1 else truth_step)(state, settings_)
+
+    res = deblur(capture.narrow, capture.wide, rig, settings=s, steps=Steps(mdf=mdf))
     return [gain(capture, k, _rgb(getattr(res, k))) for k in LENSES]
 
 

@@ -59,6 +59,60 @@ def test_edge_prediction_shock_filters_the_mdf_steps_latent(monkeypatch, edge_pr
         assert seen[-1] == {"iterations": s.shock_iterations, "sigma": s.shock_sigma}
 
 
+def test_the_finest_scale_gets_the_final_settings():
+    """``final_*`` reach the MDF and latent steps at scale 1 only; ``None`` keeps the value."""
+    from dualdeblur.pipeline import Steps, latent_step, mdf_step
+
+    s = Settings(
+        final_keep_gradients=0.3, final_mdf_threshold=0.0, final_tv_weight_intermediate=None
+    )
+    assert s.for_scale(2) is s
+    fine = s.for_scale(1)
+    assert (fine.keep_gradients, fine.mdf_threshold) == (0.3, 0.0)
+    assert fine.tv_weight_intermediate == s.tv_weight_intermediate
+    same = dict(
+        final_keep_gradients=None, final_mdf_threshold=None, final_tv_weight_intermediate=None
+    )
+    assert Settings(**same).for_scale(1) == Settings(**same)
+    # unequal windows: part of the way, by the overlap weight of the window prior
+    from dataclasses import replace
+
+    cap = _capture()
+    assert s.for_scale(1, cap.rig) == fine  # equal windows: all the way
+    rig = replace(cap.rig, wide=replace(cap.rig.wide, exposure=(0.025, 0.075)))
+    w = (1 / 3) ** s.prior_overlap_power
+    part = s.for_scale(1, rig)
+    assert part.keep_gradients == pytest.approx(s.keep_gradients + w * (0.3 - s.keep_gradients))
+    assert part.mdf_threshold == pytest.approx((1 - w) * s.mdf_threshold)
+    assert part.tv_weight_intermediate == s.tv_weight_intermediate
+
+    seen = []
+
+    def mdf(state, settings):
+        seen.append(("mdf", state["scale_index"], settings.keep_gradients, settings.mdf_threshold))
+        mdf_step(state, settings)
+
+    def latent(state, settings):
+        seen.append(("latent", state["scale_index"], settings.tv_weight_intermediate))
+        latent_step(state, settings)
+
+    s = Settings(
+        n_scales=2,
+        iterations=1,
+        max_blur_px=6,
+        final_keep_gradients=0.5,
+        final_mdf_threshold=0.01,
+        final_tv_weight_intermediate=0.004,
+    )
+    deblur(cap.narrow, cap.wide, cap.rig, settings=s, steps=Steps(mdf=mdf, latent=latent))
+    assert seen == [
+        ("mdf", 2, s.keep_gradients, s.mdf_threshold),
+        ("latent", 2, s.tv_weight_intermediate),
+        ("mdf", 1, 0.5, 0.01),
+        ("latent", 1, 0.004),
+    ]
+
+
 def test_depth_trusted_follows_the_misregistration():
     from dataclasses import replace
 
@@ -108,6 +162,14 @@ def test_exposure_overlap():
         (dict(final_iterations=0), r"final_iterations must be >= 1 or None, got 0"),
         (dict(prior_overlap_power=-1.0), r"prior_overlap_power must be >= 0, got -1.0"),
         (dict(mdf_threshold=1.0), r"mdf_threshold must be in \[0, 1\), got 1.0"),
+        (dict(final_mdf_threshold=-0.1), r"final_mdf_threshold must be in \[0, 1\), got -0.1"),
+        (dict(keep_gradients=0.0), r"keep_gradients must be in \(0, 1\], got 0.0"),
+        (dict(final_keep_gradients=1.5), r"final_keep_gradients must be in \(0, 1\], got 1.5"),
+        (dict(tv_weight_intermediate=-1.0), r"tv_weight_intermediate must be >= 0, got -1.0"),
+        (
+            dict(final_tv_weight_intermediate=float("nan")),
+            r"final_tv_weight_intermediate must be >= 0, got nan",
+        ),
     ],
 )
 def test_bad_settings(kwargs, match):

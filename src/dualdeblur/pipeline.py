@@ -146,10 +146,11 @@ class Settings:
         (:func:`dualdeblur.poses.coarse_basis`; ours): the common grid is one
         pixel on the longer lens, which the shorter one does not resolve.
     tv_weight_intermediate : float
-        TV weight of the grey intermediate latent images (ours: 0.02; the
-        paper's weight, ``tv_weight``, is used for the final RGB images). A
-        stronger prior in the intermediate images gives cleaner edges for the
-        MDF step.
+        TV weight of the grey intermediate latent images of the coarser scales
+        (ours: 0.02; the paper's weight, ``tv_weight``, is used for the final
+        RGB images and, by ``final_tv_weight_intermediate``, for the finest
+        scale's grey ones). A stronger prior in the intermediate images gives
+        cleaner edges for the MDF step.
     edge_prediction : bool
         The MDF step sees the shock-filtered latent image (``shock_iterations``,
         ``shock_sigma``; Cho & Lee 2009; ours). Off (default): it sees the
@@ -158,7 +159,8 @@ class Settings:
         equal windows, 0.1-0.3 dB better without on unequal ones.
     keep_gradients : float
         The MDF step uses only the strongest ``keep_gradients`` share of the
-        latent image's gradients (Cho & Lee 2009).
+        latent image's gradients (Cho & Lee 2009); at the coarser scales, see
+        ``final_keep_gradients``.
     fast_adjoint : bool
         The latent step uses :class:`dualdeblur.blur.WarpAdjoint` (forward
         warping for the adjoint: ~16x faster, same PSNR on the oracle).
@@ -201,6 +203,17 @@ class Settings:
         Pan et al.'s clean-up of the ``"tikhonov"`` step: weights below
         ``mdf_threshold * max`` are set to 0 before normalising
         (:data:`dualdeblur.solve.mdf.TIKHONOV_THRESHOLD`).
+    final_keep_gradients, final_mdf_threshold, final_tv_weight_intermediate : float or None
+        ``keep_gradients``, ``mdf_threshold`` and ``tv_weight_intermediate`` at
+        the finest scale (ours; default: the paper's TV weight ``TV_WEIGHT``
+        for the grey latent images, the others as at the coarser scales;
+        ``None``: the same as at the coarser ones;
+        :meth:`for_scale`; with unequal exposure windows only in part, by the
+        windows' overlap weight). The edge selection, the clean-up and the
+        strong intermediate TV keep the coarse scales away from the no-blur
+        solution but bias the estimate: started at the true MDF, the finest
+        scale's alternation drifts away from it (docs/mdf.md, "A gentler
+        finest scale").
     support_threshold, support_dilation
         MDF weights below ``support_threshold * max`` are dropped; the support
         kept for the next estimate is dilated by ``support_dilation`` steps.
@@ -258,6 +271,9 @@ class Settings:
     mdf_constraint: str = "tikhonov"
     mdf_tikhonov: float = TIKHONOV_WEIGHT
     mdf_threshold: float = TIKHONOV_THRESHOLD
+    final_keep_gradients: float | None = None
+    final_mdf_threshold: float | None = None
+    final_tv_weight_intermediate: float | None = TV_WEIGHT
     mdf_fraction: float = 0.3
     cor_max_pixels: int = 60000
     support_threshold: float = 0.02
@@ -297,8 +313,18 @@ class Settings:
             raise ValueError(
                 f"mdf_constraint must be 'simplex' or 'tikhonov', got {self.mdf_constraint!r}"
             )
-        if not 0 <= self.mdf_threshold < 1:
-            raise ValueError(f"mdf_threshold must be in [0, 1), got {self.mdf_threshold}")
+        for name in ("mdf_threshold", "final_mdf_threshold"):
+            v = getattr(self, name)
+            if v is not None and not 0 <= v < 1:
+                raise ValueError(f"{name} must be in [0, 1), got {v}")
+        for name in ("keep_gradients", "final_keep_gradients"):
+            v = getattr(self, name)
+            if v is not None and not 0 < v <= 1:
+                raise ValueError(f"{name} must be in (0, 1], got {v}")
+        for name in ("tv_weight_intermediate", "final_tv_weight_intermediate"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be >= 0, got {v}")
         if self.start not in ("shock", "uniform"):
             raise ValueError(f"start must be 'shock' or 'uniform', got {self.start!r}")
         if self.max_poses is not None and self.max_poses < 1:
@@ -314,6 +340,28 @@ class Settings:
             )
         if not (np.isfinite(self.max_blur_px) and self.max_blur_px > 0):
             raise ValueError(f"max_blur_px must be > 0, got {self.max_blur_px}")
+
+    def for_scale(self, scale_index: int, rig: Rig | None = None) -> Settings:
+        """The settings the steps see at scale ``scale_index`` (1 = full size).
+
+        At the finest scale the ``final_*`` values, where given, replace
+        ``keep_gradients``, ``mdf_threshold`` and ``tv_weight_intermediate``;
+        with a ``rig`` whose exposure windows differ, only in part: each value
+        moves from the coarse scales' one towards its ``final_*`` by the
+        windows' overlap weight ``exposure_overlap(rig) ** prior_overlap_power``
+        (1 for equal windows, the weight of the ``"window"`` prior). Elsewhere
+        the settings themselves.
+        """
+        if scale_index != 1:
+            return self
+        w = 1.0 if rig is None else exposure_overlap(rig) ** self.prior_overlap_power
+        final = {}
+        for name in ("keep_gradients", "mdf_threshold", "tv_weight_intermediate"):
+            target = getattr(self, f"final_{name}")
+            if target is not None:
+                coarse = getattr(self, name)
+                final[name] = target if w == 1 else coarse + w * (target - coarse)
+        return replace(self, **final) if final else self
 
     def scales(self) -> list[float]:
         """Image scale of each level, coarse to fine (the last is 1)."""
@@ -810,6 +858,7 @@ def deblur(
                 interpolation=cv2.INTER_NEAREST,
             ).astype(bool)
         last_scale = si == len(scales) - 1
+        step_settings = settings.for_scale(scale_index, rig)
         n_iter = settings.iterations
         if last_scale and settings.final_iterations is not None:
             n_iter = settings.final_iterations
@@ -819,7 +868,7 @@ def deblur(
             rec = {"scale": scale_index, "iteration": it, "size": rig_s.narrow.shape}
             for name, fn in steps.items():
                 t = time.perf_counter()
-                fn(state, settings)
+                fn(state, step_settings)
                 dt = time.perf_counter() - t
                 timings[name] += dt
                 rec[f"t_{name}"] = dt
