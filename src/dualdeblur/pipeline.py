@@ -159,7 +159,7 @@ class Settings:
         equal windows, 0.1-0.3 dB better without on unequal ones.
     keep_gradients : float
         The MDF step uses only the strongest ``keep_gradients`` share of the
-        latent image's gradients (Cho & Lee 2009); at the coarser scales, see
+        latent image's gradients (Cho & Lee 2009); at the finest scale, see
         ``final_keep_gradients``.
     fast_adjoint : bool
         The latent step uses :class:`dualdeblur.blur.WarpAdjoint` (forward
