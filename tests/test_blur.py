@@ -2,8 +2,9 @@ import cv2
 import numpy as np
 import pytest
 
-from dualdeblur.blur import LensBlur, bilinear_sample, bilinear_splat, remap_points
+from dualdeblur.blur import LensBlur, WarpAdjoint, bilinear_sample, bilinear_splat, remap_points
 from dualdeblur.camera import Lens, RigError
+from dualdeblur.operators import BlurOperator, dot_test
 
 
 def _operator(rng, *, n=9, cor=(0.03, 0.08, -0.1), spread=0.04, depth=None, lens=None):
@@ -15,21 +16,21 @@ def _operator(rng, *, n=9, cor=(0.03, 0.08, -0.1), spread=0.04, depth=None, lens
     return LensBlur(lens, depth, poses, mdf, np.asarray(cor))
 
 
-def _dot_test(op, shape, dtype, rng):
-    x = rng.random(shape).astype(dtype)
-    y = rng.random(shape).astype(dtype)
-    lhs = np.vdot(op.forward(x).astype(np.float64), y.astype(np.float64))
-    rhs = np.vdot(x.astype(np.float64), op.adjoint(y).astype(np.float64))
-    return abs(lhs - rhs) / abs(lhs)
-
-
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
-@pytest.mark.parametrize("shape", [(48, 64), (48, 64, 3)])
-def test_dot_test(dtype, shape):
+@pytest.mark.parametrize("channels", [None, 3])
+def test_dot_test(dtype, channels):
     rng = np.random.default_rng(7)
     # large rotations push samples past the border: the replicated border is covered too
     op = _operator(rng, spread=0.1)
-    assert _dot_test(op, shape, dtype, rng) < 1e-5
+    assert isinstance(op, BlurOperator)
+    assert dot_test(op, channels=channels, dtype=dtype, rng=3) < 1e-5
+
+
+def test_dot_test_sees_a_wrong_adjoint(rng):
+    op = _operator(rng, spread=0.1)
+    # the fast adjoint is approximate: the dot test must tell it from the exact one
+    assert dot_test(WarpAdjoint(op), rng=3) > 1e-4
+    assert isinstance(WarpAdjoint(op), BlurOperator)
 
 
 def test_identity_pose_is_the_identity(rng):
@@ -95,17 +96,17 @@ def test_pan_moves_the_image_centre_by_f_theta():
     assert cx - 32 == pytest.approx(80 * theta, abs=0.1)
 
 
-def test_warp_stack_columns_reproduce_the_blur(rng):
+def test_columns_reproduce_the_blur(rng):
     op = _operator(rng)
     x = rng.random((48, 64)).astype(np.float32)
-    A = op.warp_stack(x)
+    A = op.columns(x)
     np.testing.assert_allclose(A @ op.mdf, op.forward(x).ravel(), atol=1e-4)
     pix = np.array([[0, 0], [63, 47], [10, 20]])
-    sub = op.warp_stack(x, pix)
+    sub = op.columns(x, pix)
     flat = pix[:, 1] * 64 + pix[:, 0]
     np.testing.assert_allclose(sub, A[flat], atol=1e-6)
     rgb = rng.random((48, 64, 3)).astype(np.float32)
-    assert op.warp_stack(rgb, pix).shape == (3, 3, 9)
+    assert op.columns(rgb, pix).shape == (3, 3, 9)
 
 
 def test_psf_is_the_blur_of_a_point_at_constant_depth(rng):
@@ -131,7 +132,7 @@ def test_with_mdf_shares_maps_and_is_new(rng):
     op2 = op.with_mdf(np.ones(9) / 9)
     assert op2 is not op and op2._cache is op._cache
     np.testing.assert_allclose(
-        op2.forward(x), op.warp_stack(x).mean(axis=1).reshape(48, 64), atol=1e-5
+        op2.forward(x), op.columns(x).mean(axis=1).reshape(48, 64), atol=1e-5
     )
 
 

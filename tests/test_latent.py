@@ -5,9 +5,9 @@ from skimage import data
 
 from dualdeblur.blur import LensBlur
 from dualdeblur.camera import Lens
+from dualdeblur.operators import BlurOperator
 from dualdeblur.solve.latent import (
     TV_WEIGHT,
-    BlurOperator,
     conjugate_gradient,
     gradient,
     gradient_adjoint,

@@ -5,13 +5,12 @@ Mahesh Mohan, Girish and Rajagopalan, "Unconstrained Motion Deblurring for
 Dual-lens Cameras", ICCV 2019.
 """
 
-__version__ = "0.1.0"  # before the imports: submodules read it
-
-from .allocator import tune_allocator  # noqa: E402
-from .blur import LensBlur  # noqa: E402
-from .camera import Lens, Rig, RigError, read_rig, write_rig  # noqa: E402
-from .pipeline import Result, Settings, deblur  # noqa: E402
-from .poses import PoseGrid, carry_support, pose_grid  # noqa: E402
+from ._version import __version__
+from .allocator import tune_allocator
+from .blur import LensBlur
+from .camera import Lens, Rig, RigError, read_rig, write_rig
+from .pipeline import Result, Settings, deblur
+from .poses import PoseGrid, carry_support, pose_grid
 
 __all__ = [
     "Lens",

@@ -408,11 +408,16 @@ class LensBlur:
         return np.ascontiguousarray(img, dtype=np.float32)
 
     # ----------------------------------------------------------- operator
-    def warp(self, image, i: int) -> np.ndarray:
-        """``W_i I``: the sharp image seen at pose ``i`` (same shape as input)."""
+    def warp(self, image, i: int, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+        """``W_i I``: the sharp image seen at pose ``i`` (same shape as input).
+
+        ``interpolation`` is an OpenCV flag (bilinear by default, as in the
+        blur; ``cv2.INTER_NEAREST`` for depth maps and masks); borders are
+        replicated.
+        """
         img = self._check_image(image)
         mx, my = self.sample_points(i)
-        out = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        out = cv2.remap(img, mx, my, interpolation, borderMode=cv2.BORDER_REPLICATE)
         return out.reshape(img.shape)
 
     def _remap_sum(self, img, maps_of, border) -> np.ndarray:
@@ -502,7 +507,7 @@ class LensBlur:
         return self.adjoint(self.forward(image))
 
     # ----------------------------------------------------------- columns of A
-    def warp_stack(self, image, pixels=None) -> np.ndarray:
+    def columns(self, image, pixels=None) -> np.ndarray:
         """The per-pose warped images that form the columns of ``A`` (Eq. 5).
 
         ``A[:, p] = (W_p I)`` restricted to ``pixels``, so that
@@ -591,17 +596,28 @@ class LensBlur:
 class WarpAdjoint:
     """A :class:`LensBlur` whose adjoint is the fast :meth:`LensBlur.adjoint_warp`.
 
-    For iterative solvers at large image sizes: forward is exact, the adjoint
-    is approximate (see :meth:`LensBlur.adjoint_warp`); the exact pair stays
-    available as ``op.forward`` / ``op.adjoint`` of the wrapped operator.
+    For iterative solvers at large image sizes: forward, columns and warps are
+    the exact operator's, the adjoint is approximate (see
+    :meth:`LensBlur.adjoint_warp`); the exact pair stays available as
+    ``op.forward`` / ``op.adjoint`` of the wrapped operator.
     """
 
     def __init__(self, op: LensBlur):
         self.op = op
         self.shape = op.shape
+        self.poses = op.poses
 
     def forward(self, image) -> np.ndarray:
         return self.op.forward(image)
 
     def adjoint(self, image) -> np.ndarray:
         return self.op.adjoint_warp(image)
+
+    def normal(self, image) -> np.ndarray:
+        return self.adjoint(self.forward(image))
+
+    def columns(self, image, pixels=None) -> np.ndarray:
+        return self.op.columns(image, pixels)
+
+    def warp(self, image, i: int, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+        return self.op.warp(image, i, interpolation)

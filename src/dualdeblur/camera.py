@@ -41,6 +41,7 @@ import tomli_w
 
 __all__ = [
     "FULL_FRAME_DIAGONAL_MM",
+    "LENSES",
     "Lens",
     "Rig",
     "RigError",
@@ -49,6 +50,9 @@ __all__ = [
     "read_rig",
     "write_rig",
 ]
+
+#: The two lenses of a rig, in the order every per-lens loop and table uses.
+LENSES = ("narrow", "wide")
 
 #: Diagonal of a 36 mm x 24 mm film frame, the reference of "35 mm-equivalent"
 #: focal lengths (mm).

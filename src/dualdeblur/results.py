@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .data import read_image, write_image
 from .pipeline import Result, settings_dict
 from .synth import commit_output, prepare_output

@@ -39,7 +39,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from .blur import LensBlur
 from .camera import Lens, Rig, read_rig, write_rig
 from .data import read_image, write_image

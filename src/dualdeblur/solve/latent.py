@@ -10,7 +10,7 @@ with the isotropic total variation ``TV(L) = sum_i ||(grad L)_i||_2``
 Eq. 5.18, i.e. ``lambda = 0.0025`` here, for images in [0, 1]). It is solved by
 ADMM (Boyd et al. 2011) with the split ``z = grad L``; the quadratic
 ``L``-update is solved by conjugate gradients. Only ``forward`` and
-``adjoint`` of the operator are used (:class:`BlurOperator`), so a
+``adjoint`` of the operator are used (:class:`dualdeblur.operators.BlurOperator`), so a
 :class:`dualdeblur.blur.LensBlur` or any wrapper with the same two methods can
 be passed in.
 
@@ -33,14 +33,14 @@ Conventions
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol, runtime_checkable
 
 import numpy as np
 from scipy import ndimage
 
+from ..operators import BlurOperator
+
 __all__ = [
     "TV_WEIGHT",
-    "BlurOperator",
     "conjugate_gradient",
     "gradient",
     "gradient_adjoint",
@@ -59,22 +59,6 @@ TV_WEIGHT = 0.0025
 RHO_PER_WEIGHT = 4.0
 
 _TINY = 1e-12
-
-
-@runtime_checkable
-class BlurOperator(Protocol):
-    """What the solver needs of a blur: a linear map on images and its adjoint.
-
-    Both methods take and return arrays of the image shape, ``(H, W)`` or
-    ``(H, W, C)``. ``adjoint`` should be the transpose of ``forward`` (it is
-    for :class:`dualdeblur.blur.LensBlur`); an approximate adjoint makes the
-    normal operator only nearly symmetric, which conjugate gradients tolerate
-    for the few iterations used here.
-    """
-
-    def forward(self, x: np.ndarray) -> np.ndarray: ...
-
-    def adjoint(self, y: np.ndarray) -> np.ndarray: ...
 
 
 # --------------------------------------------------------------------------- gradients

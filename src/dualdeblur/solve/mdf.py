@@ -5,7 +5,7 @@ For one lens, with the other lens's current MDF ``w~`` as prior::
     min_w  ||A w - b||^2 + alpha ||w - w~||^2 + lambda3 ||w||_1      s.t. w >= 0
 
 ``A``'s columns are the current latent image's gradients warped to each pose of
-the grid (:meth:`dualdeblur.blur.LensBlur.warp_stack`), ``b`` the blurred
+the grid (:meth:`dualdeblur.blur.LensBlur.columns`), ``b`` the blurred
 image's gradients (estimation on gradients improves the conditioning, Cho & Lee
 2009), on a subset of pixels. In Gram form (thesis Eq. 5.19) the prior costs
 nothing: ``C = A^T A + alpha I``, ``d = A^T b + alpha w~`` and the problem is
@@ -203,7 +203,7 @@ def mdf_system(
             raise ValueError(f"sampling must be 'uniform' or 'gradient', got {sampling!r}")
     if len(pixels) == 0:
         raise ValueError("no pixel with a gradient: the latent image is flat")
-    A = op.warp_stack(gl, pixels)  # (M, 2, N)
+    A = op.columns(gl, pixels)  # (M, 2, N)
     m, _, n = A.shape
     A = A.reshape(m * 2, n).astype(np.float64)
     bvec = gb.reshape(-1, 2)[pixels].reshape(-1).astype(np.float64)
