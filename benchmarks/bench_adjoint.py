@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from dualdeblur.blur import LensBlur, WarpAdjoint
+from dualdeblur.colour import grey
 from dualdeblur.data import load_scene
 from dualdeblur.metrics import psnr
 from dualdeblur.solve.latent import tv_deblur
@@ -26,7 +27,7 @@ def main():
     cap = simulate(scene.image, scene.depth, rng=0)
     t = cap.truth
     op = LensBlur.from_rig(cap.rig, "narrow", t.depth_narrow, t.poses, t.mdf_narrow)
-    blurred, sharp = cap.narrow.mean(2), t.narrow.mean(2)
+    blurred, sharp = grey(cap.narrow), grey(t.narrow)
     m = np.zeros(blurred.shape, bool)
     m[10:-10, 10:-10] = True
     for name, x in (("image", blurred), ("residual", blurred - op.forward(sharp))):

@@ -27,21 +27,22 @@ import subprocess
 import sys
 import time
 
+import cv2
 import numpy as np
+
+from dualdeblur.blur import LensBlur, bilinear_sample
+from dualdeblur.camera import Lens
+from dualdeblur.data import load_scene
+from dualdeblur.geometry import pixel_grid, unmap_pixels
+from dualdeblur.poses import pose_grid
+from dualdeblur.synth import DEFAULT_COR, make_rig
+from dualdeblur.trajectory import mdf_from_trajectory, scale_to_blur, shake_trajectory
 
 W, H, N_POSES, BLUR_PX = 1280, 720, 100, 30.0
 
 
 def setup(cache=True):
-    import cv2
-
-    from dualdeblur.blur import LensBlur
-    from dualdeblur.camera import Lens
-    from dualdeblur.data import load_scene
-    from dualdeblur.poses import pose_grid
-    from dualdeblur.synth import DEFAULT_COR, make_rig
-    from dualdeblur.trajectory import mdf_from_trajectory, scale_to_blur, shake_trajectory
-
+    """The 1280x720 RGB image and the narrow lens's operator with the 100 heaviest poses."""
     scene = load_scene("motorcycle")
     img = cv2.resize(scene.image, (W, H), interpolation=cv2.INTER_CUBIC).clip(0, 1)
     depth = cv2.resize(scene.depth, (W, H), interpolation=cv2.INTER_NEAREST)
@@ -58,8 +59,7 @@ def setup(cache=True):
 
 
 def run_variant(name: str, repeat: int) -> dict:
-    import cv2
-
+    """Time one variant ``repeat`` times in this process (see the module docstring)."""
     img, op = setup(cache=(name != "dualdeblur-nocache"))
     times = []
     if name == "maps":
@@ -100,9 +100,6 @@ def run_variant(name: str, repeat: int) -> dict:
 
 def accuracy() -> dict:
     """Fast forward vs the exact float64 bilinear warp sum, on a 1280x720 crop."""
-    from dualdeblur.blur import bilinear_sample
-    from dualdeblur.geometry import pixel_grid, unmap_pixels
-
     img, op = setup()
     fast = op.forward(img)
     xy = pixel_grid(H, W)

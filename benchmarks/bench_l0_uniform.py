@@ -17,8 +17,9 @@ cross-correlation over shifts) of each estimate with the truth. PSNR is over
 the interior (a border of the window size cropped).
 
 Then it times the blind method on a 640x360 image (astronaut, 23 px kernel,
-noise 0.005) with a 25 px window, grey and RGB (median of ``--repeat`` runs),
-and scores the first run.
+noise 0.005) with a 25 px window, grey (the channel mean,
+:func:`dualdeblur.colour.grey`) and RGB (median of ``--repeat`` runs), and
+scores the first run.
 
 Usage::
 
@@ -38,13 +39,14 @@ import numpy as np
 from scipy.signal import fftconvolve
 from skimage import data
 
-from dualdeblur.baselines.l0_uniform import (
+from dualdeblur.baselines.l0 import (
     center_kernel,
     final_deconvolve,
     kernel_similarity,
     l0_blind_deblur,
     l0_deconvolve,
 )
+from dualdeblur.colour import grey
 from dualdeblur.metrics import psnr
 
 NOISE = 0.01
@@ -156,7 +158,7 @@ def timing(repeat: int):
     rgb = sample("astronaut", (640, 360))
     kernel = motion_kernel(23, 0)
     out = {}
-    for label, sharp in (("grey", rgb @ np.array([0.2989, 0.5870, 0.1140])), ("rgb", rgb)):
+    for label, sharp in (("grey", grey(rgb).astype(np.float64)), ("rgb", rgb)):
         noise = np.random.default_rng(0).normal(0.0, 0.005, sharp.shape)
         blurred = np.clip(blur(sharp, kernel) + noise, 0.0, 1.0)
         runs = [l0_blind_deblur(blurred, 25) for _ in range(repeat)]

@@ -27,6 +27,7 @@ import time
 import numpy as np
 
 from dualdeblur.blur import LensBlur
+from dualdeblur.colour import grey
 from dualdeblur.data import load_scene
 from dualdeblur.solve.latent import TV_WEIGHT, shock_filter, tv_deblur
 from dualdeblur.synth import simulate
@@ -101,8 +102,8 @@ def main():
     args = ap.parse_args()
 
     op, blurred_rgb, sharp_rgb = setup()
-    blurred_grey = blurred_rgb.mean(axis=2)
-    sharp_grey = sharp_rgb.mean(axis=2)
+    blurred_grey = grey(blurred_rgb)
+    sharp_grey = grey(sharp_rgb)
     op.forward(blurred_grey)  # build the warp-map cache outside the timings
     res = {
         "size": list(blurred_grey.shape),

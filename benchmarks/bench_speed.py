@@ -37,10 +37,32 @@ import resource
 import statistics
 import subprocess
 import sys
+import time
+from dataclasses import replace
 
-from dualdeblur.bench.cli import parse_size
+import cv2
+import numpy as np
 
-STAGES = ("start", "depth", "cor", "mdf", "latent", "total")
+from dualdeblur.allocator import tune_allocator
+from dualdeblur.bench import make_capture
+from dualdeblur.data import load_scene
+from dualdeblur.pipeline import Settings, deblur
+
+#: Stages summed in the median ("start": the pre-refactor pipeline's own record).
+STAGES = ("start", "depth", "cor", "mdf", "latent", "register", "total")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"WxH"`` -> ``(W, H)`` in pixels (argparse type)."""
+    try:
+        w, h = (int(p) for p in str(text).lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"size must be WIDTHxHEIGHT in pixels, e.g. 1280x720; got {text!r}"
+        ) from None
+    if w <= 0 or h <= 0:
+        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
+    return w, h
 
 
 def host_check_ms() -> float:
@@ -49,11 +71,6 @@ def host_check_ms() -> float:
     This machine is shared: the same code runs 20-40 % slower when the host is
     busy. About 1.2 ms on a quiet host; divide a run's time by it to compare runs.
     """
-    import time
-
-    import cv2
-    import numpy as np
-
     h, w = 720, 1280
     img = np.random.default_rng(0).random((h, w), np.float32)
     ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -68,26 +85,14 @@ def host_check_ms() -> float:
 
 
 def child(size, blur_px, settings_json) -> dict:
-    import time
-    from dataclasses import replace
-
-    import cv2
-    import numpy as np
-
+    """One timed run in this process: simulate the capture, deblur it, report (a dict)."""
     options = json.loads(settings_json)
     allocator = options.pop("allocator", "tuned")
     if allocator not in ("tuned", "default"):
         raise ValueError(f"allocator must be 'tuned' or 'default', got {allocator!r}")
     if allocator == "tuned":  # as the dualdeblur command does at start
-        from dualdeblur.allocator import tune_allocator
-
         tune_allocator()
     check_before = host_check_ms()
-
-    from dualdeblur.bench.harness import make_capture
-    from dualdeblur.data import load_scene
-    from dualdeblur.pipeline import Settings, deblur
-
     scene = load_scene("motorcycle")
     for factor in range(1, 9):
         # the bundled scene is too small for 1280x720 views (the simulator does not

@@ -1,4 +1,4 @@
-"""Tests of the uniform-kernel L0 baseline (dualdeblur.baselines.l0_uniform).
+"""Tests of the uniform-kernel L0 baseline (dualdeblur.baselines.l0).
 
 Thresholds are margins below figures measured on these exact problems
 (docs/baselines.md, "Test problems"); they are not tuned to let a weaker
@@ -11,8 +11,10 @@ import pytest
 from scipy.signal import fftconvolve
 from skimage import data
 
+import dualdeblur.baselines
+import dualdeblur.baselines.l0
 from dualdeblur.baselines import L0Result, kernel_similarity, l0_blind_deblur
-from dualdeblur.baselines.l0_uniform import (
+from dualdeblur.baselines.l0 import (
     center_kernel,
     estimate_kernel,
     final_deconvolve,
@@ -20,6 +22,7 @@ from dualdeblur.baselines.l0_uniform import (
     tv_l1_deconvolve,
     wrap_boundary,
 )
+from dualdeblur.colour import grey
 from dualdeblur.metrics import psnr
 
 BORDER = 8
@@ -185,12 +188,18 @@ def test_blind_pipeline_improves_psnr(sharp):
     assert aligned_gain(res.image, y, sharp) > 1.5
 
 
-def test_blind_pipeline_rgb_shapes(sharp):
+def test_blind_pipeline_rgb_estimates_kernel_on_channel_mean(sharp):
+    k = arc_kernel()
     rgb = np.stack([sharp, sharp**1.2, sharp**0.8], axis=-1)[:64, :80]
-    y = np.clip(blur(rgb, arc_kernel()), 0, 1)
+    y = np.clip(blur(rgb, k), 0, 1)
     res = l0_blind_deblur(y, 9, iterations=2)
     assert res.image.shape == (64, 80, 3) and res.image.dtype == np.float32
-    assert res.kernel.shape == (9, 9)
+    # the kernel comes from the one grey conversion (channel mean), bit for bit
+    np.testing.assert_array_equal(res.kernel, l0_blind_deblur(grey(y), 9, iterations=2).kernel)
+    # measured: similarity 0.949, aligned gain +8.6 dB (5 noise seeds at 0.005: 0.947-0.952,
+    # 8.3-8.7 dB)
+    assert kernel_similarity(res.kernel, k) > 0.9
+    assert aligned_gain(res.image, y, rgb) > 6.0
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -215,9 +224,10 @@ def test_center_kernel_moves_centroid_to_centre():
     k[0, 5] = 2.0
     k[1, 5] = 2.0
     out = center_kernel(k)
-    assert out.sum() == pytest.approx(1.0)
-    rows, cols = np.nonzero(out)
-    assert set(cols) == {3} and set(rows) <= {2, 3, 4}
+    # centroid (0.5, 5) -> shift by (round(2.5), -2) = (2, -2): zeros shifted in, sum 1
+    expected = np.zeros((7, 7))
+    expected[2:4, 3] = 0.5
+    np.testing.assert_array_equal(out, expected)
 
 
 def test_kernel_similarity_is_shift_invariant():
@@ -226,6 +236,13 @@ def test_kernel_similarity_is_shift_invariant():
     assert kernel_similarity(shifted, k) == pytest.approx(1.0)
     assert kernel_similarity(l_kernel(), k) == pytest.approx(1.0)
     assert kernel_similarity(k.T, k) < 0.9
+
+
+def test_package_exports_one_api():
+    package = dualdeblur.baselines.l0
+    assert dualdeblur.baselines.l0_blind_deblur is package.l0_blind_deblur
+    assert dualdeblur.baselines.__all__ == ["L0Result", "kernel_similarity", "l0_blind_deblur"]
+    assert [name for name in package.__all__ if not hasattr(package, name)] == []
 
 
 # ----------------------------------------------------------------------------- errors

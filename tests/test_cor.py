@@ -74,37 +74,3 @@ def test_features_and_bin_mask():
     assert 0.15 < m.mean() < 0.25
     with pytest.raises(ValueError, match=r"fraction must be in \(0, 1\]"):
         bin_mask(f, fraction=0)
-
-
-def test_compensated_cor_step_recovers_the_cor_from_mdfs_fitted_at_zero():
-    """MDFs fitted with the COR at 0 have absorbed the mean translation; the
-    compensated step finds the COR from the depth-dependent rest, the plain one
-    prefers the COR they were fitted with."""
-    from dualdeblur.solve.cor import compensating_poses
-
-    true, rig, lat, deps, poses, w, blur = _blurred_pair()
-    pivots = {k: float(np.median(deps[k])) for k in deps}
-    # the poses a blind MDF step at COR 0 would give: the same motion at the median depth
-    fitted = compensating_poses(rig, poses, np.zeros(3), true, pivots)
-    # compensating back from 0 to the truth returns the true poses (first order)
-    back = compensating_poses(rig, fitted, true, np.zeros(3), pivots)
-    np.testing.assert_allclose(back, poses, atol=2e-4)
-    # the centre pixel of each lens lands where the true motion put it
-    from dualdeblur.geometry import lens_cor, map_pixels
-
-    for k in ("narrow", "wide"):
-        lens = rig.lens(k)
-        centre = np.array([lens.principal_point])
-        at0 = map_pixels(
-            centre, pivots[k], fitted, lens.K, lens_cor(np.zeros(3), rig.lens_baseline(k))
-        )
-        ref = map_pixels(centre, pivots[k], poses, lens.K, lens_cor(true, rig.lens_baseline(k)))
-        moved = np.abs(ref - centre).max()
-        assert np.abs(at0 - ref).max() < 0.05 * moved
-    mdfs = {"narrow": w, "wide": w}
-    start = rig.with_cor([0, 0, 0])
-    plain, _ = estimate_cor(start, lat, blur, deps, fitted, mdfs)
-    comp, info = estimate_cor(start, lat, blur, deps, fitted, mdfs, compensate=True)
-    assert np.linalg.norm(comp - true) < 0.02
-    assert np.linalg.norm(comp - true) < 0.5 * np.linalg.norm(plain - true)
-    assert info["cost"] < info["cost_start"]

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from dualdeblur.camera import Lens, Rig
+from dualdeblur.colour import grey
 from dualdeblur.solve.depth import (
     DEFAULT_DEPTH_BOUNDS,
     MISREGISTRATION_PX,
@@ -143,12 +144,12 @@ def test_depth_grey_and_rgb_agree():
     cap = simulate(img, dep, config="narrow-narrow", rng=0, noise=0)
     t = cap.truth
     rgb = estimate_depth(t.narrow, t.wide, cap.rig)
-    grey = estimate_depth(
-        cv2.cvtColor(t.narrow, cv2.COLOR_RGB2GRAY),
-        cv2.cvtColor(t.wide, cv2.COLOR_RGB2GRAY),
+    from_grey = estimate_depth(
+        grey(t.narrow),
+        grey(t.wide),
         cap.rig,
     )
-    assert np.allclose(rgb.narrow, grey.narrow)
+    np.testing.assert_array_equal(rgb.narrow, from_grey.narrow)
 
 
 @pytest.mark.parametrize("baseline", [(0.02, 0, 0), (-0.02, 0, 0), (0, 0.02, 0)])

@@ -1,10 +1,12 @@
 import numpy as np
 import pytest
 
+from dualdeblur.camera import Lens
 from dualdeblur.geometry import (
     homography,
     lens_cor,
     map_pixels,
+    pan_tilt_jacobian,
     pixel_grid,
     rotation_matrices,
     unmap_pixels,
@@ -106,3 +108,18 @@ def test_bad_depth_and_shapes():
 def test_pixel_grid_is_row_major_xy():
     g = pixel_grid(2, 3)
     np.testing.assert_array_equal(g[:4], [[0, 0], [1, 0], [2, 0], [0, 1]])
+
+
+def test_pan_tilt_jacobian_is_the_focal_length_at_infinity():
+    lens = Lens(width=96, height=64, focal_px=120.0)
+    jac = pan_tilt_jacobian(lens)
+    # tilt (about x) moves the image vertically, pan (about y) horizontally, by f per radian
+    np.testing.assert_allclose(np.abs(jac), [[0, 120], [120, 0]], atol=1e-3)
+
+
+def test_pan_tilt_jacobian_grows_with_a_cor_behind_and_a_near_scene():
+    lens = Lens(width=96, height=64, focal_px=120.0)
+    far = np.abs(pan_tilt_jacobian(lens, 1.0)).max()
+    near = np.abs(pan_tilt_jacobian(lens, 1.0, cor=(0, 0, -0.5))).max()
+    # X' = R (X - c) + c: a COR 0.5 m behind the lens adds (0.5 / Z) f of motion
+    assert near == pytest.approx(far * 1.5, rel=1e-3)

@@ -1,8 +1,11 @@
+"""Tests for dualdeblur.synth: rendering views, simulated captures, capture folders."""
+
+import cv2
 import numpy as np
 import pytest
 
 from dualdeblur.blur import LensBlur
-from dualdeblur.camera import Lens
+from dualdeblur.camera import LENSES, Lens, read_rig
 from dualdeblur.synth import (
     make_rig,
     psnr,
@@ -16,8 +19,6 @@ from dualdeblur.synth import (
 
 def _texture(h, w, seed=0):
     rng = np.random.default_rng(seed)
-    import cv2
-
     t = rng.random((h // 4, w // 4, 3)).astype(np.float32)
     return cv2.resize(t, (w, h), interpolation=cv2.INTER_CUBIC).clip(0, 1)
 
@@ -30,8 +31,6 @@ def _two_layer(h=96, w=128):
 
 
 def test_zero_baseline_half_focal_is_the_area_downsampled_source():
-    import cv2
-
     img = _texture(96, 128)
     K_s = Lens(128, 96, 100.0).K
     view, z, occ = render_view(img, np.full((96, 128), 1.0, np.float32), K_s, Lens(64, 48, 50.0))
@@ -74,14 +73,25 @@ def test_simulate_blurs_measurably_and_keeps_truth():
     cap = simulate(img, depth, blur_px=6, rng=1, noise=0.0)
     t = cap.truth
     assert cap.narrow.shape == (48, 64, 3) and cap.wide.shape == (48, 64, 3)
-    for which in ("narrow", "wide"):
+    # seeded: the same capture every run; the narrow lens (twice the focal
+    # length) is blurred more than the wide one
+    expected = {"narrow": 12.748, "wide": 13.176}
+    for which in LENSES:
         p = psnr(getattr(cap, which), getattr(t, which))
-        assert 8 < p < 35  # measurably blurred
+        assert p == pytest.approx(expected[which], abs=0.05)
         assert t.info[f"psnr_blurred_{which}"] == pytest.approx(p)
     assert t.mdf_narrow.sum() == pytest.approx(1) and t.mdf_wide.sum() == pytest.approx(1)
     np.testing.assert_allclose(t.mdf_narrow, t.mdf_wide)  # equal windows -> equal MDFs
     assert t.info["extent_px_narrow"] == pytest.approx(6)
     assert cap.rig.narrow.focal_px == pytest.approx(2 * cap.rig.wide.focal_px)
+
+
+def test_no_motion_no_noise_is_the_sharp_view():
+    img, depth = _two_layer()
+    cap = simulate(img, depth, blur_px=0, rng=1, noise=0.0)
+    for which in LENSES:
+        assert cap.truth.info[f"extent_px_{which}"] == 0.0
+        np.testing.assert_allclose(getattr(cap, which), getattr(cap.truth, which), atol=1e-5)
 
 
 def test_gridded_truth_mdf_reproduces_the_blur():
@@ -118,7 +128,11 @@ def test_unconstrained_protocol_draws_overlap_and_cor():
         assert inter / shorter == pytest.approx(overlap)
     img, depth = _two_layer()
     cap = simulate(img, depth, blur_px=5, rng=3, protocol="unconstrained")
-    assert 0.1 <= cap.truth.info["exposure_overlap"] <= 1
+    # the protocol's draws come first from the seeded generator
+    en, ew, cor, overlap = unconstrained_setup(3)
+    assert cap.truth.info["exposure_overlap"] == overlap
+    assert (cap.rig.narrow.exposure, cap.rig.wide.exposure) == (en, ew)
+    np.testing.assert_array_equal(cap.rig.cor, cor)
     with pytest.raises(ValueError, match=r"draws exposures and COR itself"):
         simulate(img, depth, protocol="unconstrained", cor=(0, 0, 0))
 
@@ -170,8 +184,6 @@ def test_make_rig_configs():
 
 
 def test_rig_file_of_a_simulated_capture_does_not_leak_the_cor(tmp_path):
-    from dualdeblur.camera import read_rig
-
     img, depth = _two_layer()
     cap = simulate(img, depth, blur_px=5, rng=0, cor=(0.05, 0.1, -0.2))
     out = write_capture(cap, tmp_path / "cap")

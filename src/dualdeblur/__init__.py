@@ -9,7 +9,7 @@ from ._version import __version__
 from .allocator import tune_allocator
 from .blur import LensBlur
 from .camera import Lens, Rig, RigError, read_rig, write_rig
-from .pipeline import Result, Settings, deblur
+from .pipeline import Result, Settings, Steps, deblur
 from .poses import PoseGrid, carry_support, pose_grid
 
 __all__ = [
@@ -20,6 +20,7 @@ __all__ = [
     "Rig",
     "RigError",
     "Settings",
+    "Steps",
     "__version__",
     "carry_support",
     "deblur",

@@ -45,6 +45,7 @@ __all__ = [
     "Lens",
     "Rig",
     "RigError",
+    "exposure_overlap",
     "focal_px_from_mm35",
     "mm35_from_focal_px",
     "read_rig",
@@ -371,3 +372,11 @@ def check_image_matches(lens: Lens, shape: tuple[int, ...], source: str = "image
             f"{source} is {w}x{h} pixels but the rig's {lens.name} lens is "
             f"{lens.width}x{lens.height}; fix the rig's {lens.name}.width/height or the image"
         )
+
+
+def exposure_overlap(rig: Rig) -> float:
+    """Intersection over union of the two exposure windows (1 = equal, 0 = disjoint)."""
+    (a0, a1), (b0, b1) = rig.narrow.exposure, rig.wide.exposure
+    inter = max(0.0, min(a1, b1) - max(a0, b0))
+    union = max(a1, b1) - min(a0, b0)
+    return inter / union

@@ -1,30 +1,28 @@
-"""Bundled scenes (sharp image + depth) and image / depth file I/O.
+"""Bundled scenes (sharp image + depth) and depth utilities.
 
 Nothing is downloaded at run time: every scene is built from images that
 scikit-image ships inside its wheel (``skimage/data/*.png``, ``*.jpg``,
 ``motorcycle_disp.npz``). See ``docs/scenes.md`` for what each scene is, how
-its depth was obtained and why its depth range was chosen.
+its depth was obtained and why its depth range was chosen. Image and depth
+files are read and written by :mod:`dualdeblur.io`.
 
 Conventions
 -----------
-Images are float32 in [0, 1], ``(H, W)`` grey or ``(H, W, 3)`` **RGB** (files
-on disk are read and written through OpenCV, which is BGR; the conversion
-happens here and nowhere else). Depth is float32 **metres** along the optical
-axis (z), ``(H, W)``, NaN where unknown. Disparity is in pixels, positive, left
-image minus right image column (Middlebury convention).
+Images are float32 in [0, 1], ``(H, W, 3)`` **RGB**. Depth is float32
+**metres** along the optical axis (z), ``(H, W)``, NaN where unknown.
+Disparity is in pixels, positive, left image minus right image column
+(Middlebury convention).
 """
 
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 
 import cv2
 import numpy as np
 from scipy import ndimage
+from skimage import data as skdata
 
 __all__ = [
     "DEFAULT_DEPTH_RANGE",
@@ -34,11 +32,7 @@ __all__ = [
     "depth_from_disparity",
     "fill_depth",
     "load_scene",
-    "read_depth",
-    "read_disparity_png",
-    "read_image",
     "rescale_depth",
-    "write_image",
 ]
 
 #: Names of the bundled scenes, in the order ``load_scene`` documents them.
@@ -67,8 +61,6 @@ MOTORCYCLE_CALIBRATION: dict[str, float] = {
 #: Size ``(H, W)`` of the layered scenes (pixels), the order of the
 #: motorcycle's 500 x 741.
 LAYERED_SHAPE: tuple[int, int] = (500, 740)
-
-_IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
 
 
 @dataclass(frozen=True)
@@ -328,240 +320,6 @@ def fill_depth(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 # --------------------------------------------------------------------------
-# File I/O
-# --------------------------------------------------------------------------
-
-
-def _check_readable(path: str | os.PathLike) -> Path:
-    p = Path(path)
-    if not p.exists():
-        raise FileNotFoundError(f"No such file: {str(p)!r}; check the path")
-    if not p.is_file():
-        raise ValueError(f"Not a regular file: {str(p)!r}; give the path of an image file")
-    return p
-
-
-def _imread(path: str | os.PathLike) -> tuple[Path, np.ndarray]:
-    p = _check_readable(path)
-    # imdecode of the bytes instead of imread: works for any path encoding.
-    buf = np.fromfile(str(p), dtype=np.uint8)
-    arr = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
-    if arr is None:
-        raise ValueError(
-            f"Cannot read {str(p)!r} as an image (not a PNG/TIFF/JPEG OpenCV can "
-            "decode, or the file is damaged)"
-        )
-    return p, arr
-
-
-def read_image(path: str | os.PathLike) -> np.ndarray:
-    """Read an image file as float32 in [0, 1].
-
-    Parameters
-    ----------
-    path : str or path-like
-        8- or 16-bit PNG / TIFF / JPEG (float32 TIFF is taken as already in
-        [0, 1]).
-
-    Returns
-    -------
-    image : (H, W, 3) RGB or (H, W) grey float32 ndarray
-        Integer files are divided by their type's maximum (255 or 65535); an
-        alpha channel is dropped.
-
-    Raises
-    ------
-    FileNotFoundError
-        If `path` does not exist.
-    ValueError
-        If the file cannot be decoded or has an unsupported layout.
-    """
-    p, arr = _imread(path)
-    if arr.ndim == 3:
-        c = arr.shape[2]
-        if c == 1:
-            arr = arr[:, :, 0]
-        elif c == 2:  # grey + alpha
-            arr = arr[:, :, 0]
-        elif c == 3:
-            arr = cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
-        elif c == 4:
-            arr = cv2.cvtColor(arr, cv2.COLOR_BGRA2RGB)
-        else:
-            raise ValueError(
-                f"{str(p)!r}: expected 1, 3 or 4 channels, got {c}; save it as grey or RGB"
-            )
-    elif arr.ndim != 2:
-        raise ValueError(f"{str(p)!r}: expected a 2-D image, got shape {arr.shape}")
-    if arr.dtype == np.uint8:
-        return (arr.astype(np.float32) / 255.0).astype(np.float32)
-    if arr.dtype == np.uint16:
-        return (arr.astype(np.float32) / 65535.0).astype(np.float32)
-    if np.issubdtype(arr.dtype, np.floating):
-        out = arr.astype(np.float32)
-        if not np.all(np.isfinite(out)):
-            raise ValueError(f"{str(p)!r}: float image has NaN/inf pixels")
-        return out
-    raise ValueError(
-        f"{str(p)!r}: expected 8-bit, 16-bit or float pixels, got {arr.dtype}; "
-        "re-save it as 8- or 16-bit PNG"
-    )
-
-
-def read_depth(path: str | os.PathLike) -> np.ndarray:
-    """Read a depth map in metres.
-
-    Parameters
-    ----------
-    path : str or path-like
-        ``.npy`` holding a float (H, W) array in metres; a 16-bit PNG / TIFF in
-        **millimetres**; or a float TIFF in metres.
-
-    Returns
-    -------
-    depth : (H, W) float32 ndarray, metres
-        NaN where unknown: NaN/inf in the file, and 0 (the "unknown" code of
-        integer depth files) in every format.
-
-    Raises
-    ------
-    FileNotFoundError
-        If `path` does not exist.
-    ValueError
-        If the file is unreadable, not 2-D, 8-bit, or has negative depth.
-    """
-    p = _check_readable(path)
-    if p.suffix.lower() == ".npy":
-        try:
-            arr = np.load(p, allow_pickle=False)
-        except (ValueError, OSError) as err:
-            raise ValueError(f"Cannot read {str(p)!r} as a .npy array: {err}") from None
-        if not np.issubdtype(arr.dtype, np.floating):
-            raise ValueError(
-                f"{str(p)!r}: .npy depth must be float metres, got dtype {arr.dtype}; "
-                "save depth.astype(np.float32)"
-            )
-        depth = arr.astype(np.float64)
-    else:
-        _, arr = _imread(p)
-        if arr.ndim != 2:
-            raise ValueError(
-                f"{str(p)!r}: depth must be a single-channel (H, W) image, got shape {arr.shape}"
-            )
-        if arr.dtype == np.uint16:
-            depth = arr.astype(np.float64) / 1000.0
-        elif np.issubdtype(arr.dtype, np.floating):
-            depth = arr.astype(np.float64)
-        else:
-            raise ValueError(
-                f"{str(p)!r}: depth images must be 16-bit millimetres or float metres, "
-                f"got {arr.dtype}; 8 bits cannot hold depth"
-            )
-    if depth.ndim != 2:
-        raise ValueError(f"{str(p)!r}: depth must be 2-D (H, W), got shape {depth.shape}")
-    with np.errstate(invalid="ignore"):
-        if np.any(depth < 0):
-            raise ValueError(
-                f"{str(p)!r}: depth must be >= 0 metres (0 or NaN = unknown), got min "
-                f"{np.nanmin(depth):g}"
-            )
-    depth[~np.isfinite(depth) | (depth == 0)] = np.nan
-    return depth.astype(np.float32)
-
-
-def read_disparity_png(path: str | os.PathLike, *, scale: float = 1.0) -> np.ndarray:
-    """Read an integer disparity map (PNG), 0 meaning unknown.
-
-    Parameters
-    ----------
-    path : str or path-like
-        8- or 16-bit single-channel PNG.
-    scale : float, optional
-        Pixels of disparity per stored unit: ``disparity = value * scale``
-        (1.0 by default; ``1 / 256`` for KITTI-style files).
-
-    Returns
-    -------
-    disparity : (H, W) float32 ndarray, pixels
-        NaN where the stored value is 0.
-    """
-    s = _check_positive_scalar(scale, "scale")
-    p, arr = _imread(path)
-    if arr.ndim != 2:
-        raise ValueError(
-            f"{str(p)!r}: disparity must be a single-channel PNG, got shape {arr.shape}"
-        )
-    if arr.dtype not in (np.uint8, np.uint16):
-        raise ValueError(f"{str(p)!r}: disparity PNG must be 8- or 16-bit, got {arr.dtype}")
-    disp = arr.astype(np.float64) * s
-    disp[arr == 0] = np.nan
-    return disp.astype(np.float32)
-
-
-def write_image(path: str | os.PathLike, image: np.ndarray, bit_depth: int = 8) -> Path:
-    """Write a float image in [0, 1] as an 8- or 16-bit PNG or TIFF.
-
-    Parameters
-    ----------
-    path : str or path-like
-        Ends in ``.png``, ``.tif`` or ``.tiff``; its folder must exist. The file
-        is written whole (temporary file, then rename) or not at all.
-    image : (H, W) or (H, W, 3) RGB array_like
-        Values are clipped to [0, 1], then scaled and rounded.
-    bit_depth : {8, 16}
-        Bits per channel.
-
-    Returns
-    -------
-    path : pathlib.Path
-        The path written.
-    """
-    p = Path(path)
-    suffix = p.suffix.lower()
-    if suffix not in _IMAGE_SUFFIXES:
-        raise ValueError(
-            f"write_image: {str(p)!r} must end in one of {_IMAGE_SUFFIXES}, got {suffix!r}"
-        )
-    if bit_depth not in (8, 16):
-        raise ValueError(f"write_image: bit_depth must be 8 or 16, got {bit_depth!r}")
-    if not p.parent.is_dir():
-        raise FileNotFoundError(
-            f"write_image: folder {str(p.parent)!r} does not exist; create it first"
-        )
-    img = np.asarray(image)
-    if img.ndim == 3 and img.shape[2] == 1:
-        img = img[:, :, 0]
-    if not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
-        raise ValueError(
-            f"write_image: image must be (H, W) or (H, W, 3) RGB, got shape {img.shape}"
-        )
-    img = img.astype(np.float64)
-    if not np.all(np.isfinite(img)):
-        raise ValueError("write_image: image has NaN/inf pixels; replace them before writing")
-    maxval = 255 if bit_depth == 8 else 65535
-    dtype = np.uint8 if bit_depth == 8 else np.uint16
-    out = np.rint(np.clip(img, 0.0, 1.0) * maxval).astype(dtype)
-    if out.ndim == 3:
-        out = cv2.cvtColor(out, cv2.COLOR_RGB2BGR)
-    ok, buf = cv2.imencode(suffix, out)
-    if not ok:
-        raise OSError(f"write_image: OpenCV could not encode {str(p)!r}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(buf.tobytes())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the usual mode
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return p
-
-
-# --------------------------------------------------------------------------
 # Scenes
 # --------------------------------------------------------------------------
 
@@ -642,34 +400,27 @@ def _paste(canvas: np.ndarray, layer: np.ndarray, mask: np.ndarray, top: int, le
     canvas[mask] = full[mask]
 
 
-def _skimage_data():
-    from skimage import data  # imported here: only scenes need it
-
-    return data
-
-
 def _motorcycle() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    left, _right, disp = _skimage_data().stereo_motorcycle()
+    left, _right, disp = skdata.stereo_motorcycle()
     cal = MOTORCYCLE_CALIBRATION
     depth = depth_from_disparity(disp, cal["focal_px"], cal["baseline_m"], cal["doffs_px"])
     return _to_float(left), depth.astype(np.float64), np.isfinite(depth)
 
 
 def _layers_coffee() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    d = _skimage_data()
     h, w = LAYERED_SHAPE
     # Far: immunohistochemistry slide, mirror-tiled, plane slanted left (far)
     # to right.
-    image = _mirror_tile(_to_float(d.immunohistochemistry()), h, w)
+    image = _mirror_tile(_to_float(skdata.immunohistochemistry()), h, w)
     depth = _plane_depth(h, w, 2.4, 1.8, axis=1)
     # Mid: the cat on a rounded card at 0.9 m.
     top, left, ch, cw = 50, 70, 250, 350
     card = _rounded_rect_mask(h, w, top, left, ch, cw, radius=30)
-    _paste(image, _fit(_to_float(d.chelsea()), ch, cw), card, top, left)
+    _paste(image, _fit(_to_float(skdata.chelsea()), ch, cw), card, top, left)
     depth[card] = 0.9
     # Near: the espresso cup and saucer in a disc at 0.45 m.
     cy, cx, r = 320, 520, 150
-    cup = _to_float(d.coffee())[10:390, 40:420]  # cup and saucer, square crop
+    cup = _to_float(skdata.coffee())[10:390, 40:420]  # cup and saucer, square crop
     disc = _disc_mask(h, w, cy, cx, r)
     _paste(image, _fit(cup, 2 * r + 1, 2 * r + 1), disc, cy - r, cx - r)
     depth[disc] = 0.45
@@ -677,23 +428,22 @@ def _layers_coffee() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _layers_astronaut() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    d = _skimage_data()
     h, w = LAYERED_SHAPE
     # Far: the wooden table of "coffee" as a floor-like plane, 3.0 m at the
     # top row to 1.6 m at the bottom row.
-    image = _fit(_to_float(d.coffee()), h, w)
+    image = _fit(_to_float(skdata.coffee()), h, w)
     depth = _plane_depth(h, w, 3.0, 1.6, axis=0)
     # Mid: the astronaut on a rounded card turned about the vertical axis,
     # 1.0 m at its left edge to 1.3 m at its right edge.
     top, left, ch, cw = 70, 330, 360, 330
     card = _rounded_rect_mask(h, w, top, left, ch, cw, radius=40)
-    _paste(image, _fit(_to_float(d.astronaut()), ch, cw), card, top, left)
+    _paste(image, _fit(_to_float(skdata.astronaut()), ch, cw), card, top, left)
     card_depth = np.zeros((h, w))
     card_depth[:, left : left + cw] = _plane_depth(h, cw, 1.0, 1.3, axis=1)
     depth[card] = card_depth[card]
     # Near: the cat's face in a disc at 0.5 m.
     cy, cx, r = 330, 190, 130
-    face = _to_float(d.chelsea())[20:290, 110:380]
+    face = _to_float(skdata.chelsea())[20:290, 110:380]
     disc = _disc_mask(h, w, cy, cx, r)
     _paste(image, _fit(face, 2 * r + 1, 2 * r + 1), disc, cy - r, cx - r)
     depth[disc] = 0.5

@@ -23,6 +23,8 @@ normal camera [16] and does not depend on depth.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -30,10 +32,12 @@ __all__ = [
     "homography",
     "lens_cor",
     "map_pixels",
+    "pan_tilt_jacobian",
     "pixel_grid",
     "pose_projections",
     "project_points",
     "rotation_matrices",
+    "splat_depth",
     "unmap_pixels",
 ]
 
@@ -209,3 +213,83 @@ def pixel_grid(height: int, width: int) -> np.ndarray:
     """(H*W, 2) float64 array of all pixel centres ``(x, y)``, row-major."""
     yy, xx = np.mgrid[0:height, 0:width]
     return np.stack([xx.ravel(), yy.ravel()], axis=1).astype(np.float64)
+
+
+def splat_depth(depth, K_source, K_view, view_shape, baseline=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Forward-splat a depth map into another view of the same orientation (z-buffer).
+
+    Parameters
+    ----------
+    depth : (Hs, Ws) array_like, metres
+        Depth of the source view, > 0; ``inf`` entries land where a point at
+        infinity does and never win the z-buffer (they splat nothing).
+    K_source : (3, 3) array_like, pixels
+        Intrinsics of the source view.
+    K_view : (3, 3) array_like, pixels
+        Intrinsics of the view to splat into.
+    view_shape : (H, W) ints, pixels
+        Size of that view, numpy order.
+    baseline : (3,) array_like, metres
+        ``b``: a source-frame point ``X`` is at ``X + b`` in the view's frame;
+        ``b[2] == 0`` (the two optical centres lie in one plane).
+
+    Returns
+    -------
+    (H, W) float64 ndarray, metres
+        The nearest depth that landed on each view pixel; ``inf`` where none
+        landed.
+
+    Notes
+    -----
+    Eq. 4 with ``R = I``: source pixel ``x`` of depth ``Z`` lands at
+    ``x_v = K_view K_source^-1 x + K_view b / Z`` (first two coordinates).
+    Its depth is written to the 2x2 view pixels around ``x_v`` (floor and
+    floor + 1 on each axis), and the nearest depth wins.
+
+    Conventions: pixels ``(x, y)`` = (column, row), centres at integers.
+    """
+    dep = np.asarray(depth, np.float64)
+    K_s = np.asarray(K_source, np.float64)
+    K_v = np.asarray(K_view, np.float64)
+    b = np.asarray(baseline, np.float64).reshape(3)
+    if dep.ndim != 2:
+        raise ValueError(f"depth must be a 2-D (Hs, Ws) array, got shape {dep.shape}")
+    if K_s.shape != (3, 3) or K_v.shape != (3, 3):
+        raise ValueError(
+            f"K_source and K_view must be (3, 3) intrinsics, got {K_s.shape} and {K_v.shape}"
+        )
+    hs, ws = dep.shape
+    h, w = (int(n) for n in view_shape)
+    A = K_v @ np.linalg.inv(K_s)
+    ys, xs = np.mgrid[0:hs, 0:ws].astype(np.float64)
+    u = A[0, 0] * xs + A[0, 1] * ys + A[0, 2] + K_v[0, 0] * b[0] / dep
+    v = A[1, 0] * xs + A[1, 1] * ys + A[1, 2] + K_v[1, 1] * b[1] / dep
+    zbuf = np.full(h * w, np.inf)
+    u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+    zflat = dep.ravel()
+    for du in (0, 1):
+        for dv in (0, 1):
+            uu, vv = (u0 + du).ravel(), (v0 + dv).ravel()
+            ok = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
+            np.minimum.at(zbuf, vv[ok] * w + uu[ok], zflat[ok])
+    return zbuf.reshape(h, w)
+
+
+def pan_tilt_jacobian(lens, depth: float = math.inf, cor=None, eps: float = 1e-4) -> np.ndarray:
+    """(2, 2) image motion of the centre pixel per radian of tilt (x) and pan (y).
+
+    Parameters
+    ----------
+    lens : dualdeblur.camera.Lens
+    depth : float, metres (``inf`` allowed): depth of the centre pixel
+    cor : (3,) metres, the COR in this lens's frame (:func:`lens_cor`)
+    eps : float, radians, the finite-difference step
+
+    Returns
+    -------
+    (2, 2) float64: column ``j`` is ``d(x, y) / d(pose_j)`` for ``j`` in (tilt, pan).
+    """
+    c = np.array([[lens.principal_point[0], lens.principal_point[1]]], np.float64)
+    poses = np.array([[eps, 0, 0], [-eps, 0, 0], [0, eps, 0], [0, -eps, 0]], np.float64)
+    d = map_pixels(c, float(depth), poses, lens.K, cor)[:, 0, :]  # (4, 2)
+    return np.stack([(d[0] - d[1]) / (2 * eps), (d[2] - d[3]) / (2 * eps)], axis=1)

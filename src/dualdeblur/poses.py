@@ -28,7 +28,6 @@ import numpy as np
 __all__ = [
     "PoseGrid",
     "carry_support",
-    "coarse_basis",
     "grid_steps",
     "merge_poses",
     "pose_grid",
@@ -199,53 +198,6 @@ def splat_to_grid(poses, weights, grid: PoseGrid, *, mode: str = "linear") -> np
         ok = (pos >= 0) & (wc > 0)
         np.add.at(out, pos[ok], wc[ok])
     return out
-
-
-def coarse_basis(grid: PoseGrid, ratio: float) -> np.ndarray:
-    """MDFs on `grid` that vary only on a pan/tilt lattice `ratio` times coarser.
-
-    The pose lattice is one pixel of motion on the longer lens; a lens with a
-    ``ratio`` times shorter focal length sees a lattice step as ``1/ratio``
-    pixels, so its MDF is not resolved at that step. Its MDF can be sought as
-    ``w = B v``: ``v`` on the coarse lattice (pan/tilt step ``ratio`` grid
-    steps, roll unchanged), spread bilinearly onto the grid's poses.
-
-    Parameters
-    ----------
-    grid : PoseGrid
-    ratio : float
-        Coarse step in grid steps (>= 1; 1 gives the identity up to column
-        order).
-
-    Returns
-    -------
-    (N, M) float64 ndarray
-        Non-negative, every column sums to 1 (a unit of mass spread over the
-        grid poses around one coarse node: the bilinear tent of the node,
-        normalised on the grid). Its range is that of the bilinear
-        interpolants of the coarse lattice on the grid's poses.
-    """
-    if not (np.isfinite(ratio) and ratio >= 1):
-        raise ValueError(f"ratio must be >= 1, got {ratio}")
-    idx = grid.indices
-    u = idx[:, :2] / float(ratio)
-    lo = np.floor(u + 1e-9).astype(np.int64)
-    frac = np.clip(u - lo, 0.0, 1.0)
-    rows, nodes, vals = [], [], []
-    for dx in (0, 1):
-        for dy in (0, 1):
-            wx = frac[:, 0] if dx else 1.0 - frac[:, 0]
-            wy = frac[:, 1] if dy else 1.0 - frac[:, 1]
-            w = wx * wy
-            keep = w > 1e-12
-            rows.append(np.nonzero(keep)[0])
-            nodes.append(np.column_stack([lo[keep, 0] + dx, lo[keep, 1] + dy, idx[keep, 2]]))
-            vals.append(w[keep])
-    rows, vals = np.concatenate(rows), np.concatenate(vals)
-    uniq, col = np.unique(np.concatenate(nodes), axis=0, return_inverse=True)
-    basis = np.zeros((len(idx), len(uniq)))
-    np.add.at(basis, (rows, col.reshape(-1)), vals)
-    return basis / basis.sum(axis=0, keepdims=True)
 
 
 def merge_poses(poses, weights, cell) -> tuple[np.ndarray, np.ndarray]:

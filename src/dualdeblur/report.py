@@ -1,16 +1,34 @@
-"""Figures: the PSF field of a capture (Fig. S1(b)) and helpers to save them."""
+"""Figures: the PSF field of a capture (Fig. S1(b)), a result's report, depth previews.
+
+The ``plot_*`` functions select matplotlib's Agg backend (no display needed)
+and save through :func:`save_figure`: whole or not at all, never over an
+existing file.
+"""
 
 from __future__ import annotations
 
 import os
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
 from .blur import LensBlur
+from .camera import LENSES
+from .geometry import map_pixels
 
-__all__ = ["depth_psf_difference", "plot_psf_field", "psf_field", "save_figure"]
+__all__ = [
+    "depth_preview",
+    "depth_psf_difference",
+    "mdf_image",
+    "plot_psf_field",
+    "plot_result",
+    "psf_field",
+    "save_figure",
+]
 
 
 def save_figure(fig, path, *, dpi: int = 110) -> Path:
@@ -36,6 +54,31 @@ def save_figure(fig, path, *, dpi: int = 110) -> Path:
     return path
 
 
+def depth_preview(depth, *, near=None, far=None) -> np.ndarray:
+    """Colour preview of a depth map: inverse depth through ``viridis`` (near = bright).
+
+    Parameters
+    ----------
+    depth : (H, W) array_like, metres
+        Depth, > 0 where finite (values are clipped to at least 1e-6 m).
+    near, far : float, metres, optional
+        Depths mapped to the bright and the dark end of the colour map;
+        default the 99th and the 1st percentile of the inverse depth (NaN
+        ignored).
+
+    Returns
+    -------
+    (H, W, 3) float32 ndarray
+        RGB in [0, 1].
+    """
+    z = np.asarray(depth, np.float64)
+    inv = 1.0 / np.clip(z, 1e-6, None)
+    lo = 1.0 / far if far else np.nanpercentile(inv, 1)
+    hi = 1.0 / near if near else np.nanpercentile(inv, 99)
+    t = np.clip((inv - lo) / max(hi - lo, 1e-12), 0, 1)
+    return matplotlib.colormaps["viridis"](t)[..., :3].astype(np.float32)
+
+
 def psf_field(op: LensBlur, grid=(6, 4), radius: int | None = None):
     """PSFs on a regular grid of pixels.
 
@@ -58,8 +101,6 @@ def psf_field(op: LensBlur, grid=(6, 4), radius: int | None = None):
     ys = np.linspace(0, h - 1, ny + 2)[1:-1].round().astype(int)
     pix = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
     if radius is None:
-        from .geometry import map_pixels
-
         z = op.depth[pix[:, 1], pix[:, 0]]
         dst = map_pixels(pix.astype(float), z, op.poses[op.active], op.lens.K, op.cor)
         radius = int(np.ceil(np.abs(dst - pix[None]).max())) + 2
@@ -81,10 +122,6 @@ def depth_psf_difference(op: LensBlur, pixel, near: float, far: float) -> dict:
     ``centroid_px`` (distance between the two PSF centroids) and the two
     ``(2r+1, 2r+1)`` PSFs ``psf_near`` / ``psf_far``.
     """
-    from dataclasses import replace
-
-    from .geometry import map_pixels
-
     x = np.asarray([pixel], float)
     act = op.active
     a = map_pixels(x, near, op.poses[act], op.lens.K, op.cor)[:, 0]
@@ -139,11 +176,7 @@ def plot_psf_field(ops: dict, images: dict, depths: dict, path, *, grid=(6, 4), 
     differences : {name: dict}
         :func:`depth_psf_difference` at the centre pixel, nearest vs farthest depth.
     """
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     names = list(ops)
     fig, axes = plt.subplots(
         len(names),
@@ -266,15 +299,9 @@ def plot_result(blurred: dict, result, path):
     result : dualdeblur.pipeline.Result
     path : output PNG (not overwritten)
     """
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .results import depth_preview
-
     fig, axes = plt.subplots(2, 4, figsize=(18, 8.5))
-    for row, k in enumerate(("narrow", "wide")):
+    for row, k in enumerate(LENSES):
         b = blurred[k]
         d = getattr(result, k)
         ys, xs = _crop_box(*b.shape[:2])

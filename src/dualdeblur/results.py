@@ -22,23 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from ._version import __version__
-from .data import read_image, write_image
+from .camera import LENSES
+from .io import commit_output, prepare_output, read_image, write_image
 from .pipeline import Result, settings_dict
-from .synth import commit_output, prepare_output
+from .report import depth_preview, plot_result
 
-__all__ = ["depth_preview", "read_result", "write_result"]
-
-
-def depth_preview(depth, *, near=None, far=None) -> np.ndarray:
-    """(H, W, 3) float32 colour image of a depth map (inverse depth, ``viridis``)."""
-    import matplotlib
-
-    z = np.asarray(depth, np.float64)
-    inv = 1.0 / np.clip(z, 1e-6, None)
-    lo = 1.0 / far if far else np.nanpercentile(inv, 1)
-    hi = 1.0 / near if near else np.nanpercentile(inv, 99)
-    t = np.clip((inv - lo) / max(hi - lo, 1e-12), 0, 1)
-    return matplotlib.colormaps["viridis"](t)[..., :3].astype(np.float32)
+__all__ = ["read_result", "write_result"]
 
 
 def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta=None) -> Path:
@@ -55,7 +44,7 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
     path = Path(path)
     tmp = prepare_output(path)
     try:
-        for k in ("narrow", "wide"):
+        for k in LENSES:
             write_image(tmp / f"{k}.png", getattr(result, k), bit_depth=bit_depth)
             z = getattr(result, f"depth_{k}").astype(np.float32)
             np.save(tmp / f"depth_{k}.npy", z)
@@ -77,8 +66,6 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
             doc.update(meta)
         (tmp / "result.json").write_text(json.dumps(doc, indent=2, default=_json) + "\n")
         if blurred is not None:
-            from .report import plot_result
-
             plot_result(blurred, result, tmp / "report.png")
         commit_output(tmp, path)
     except BaseException:
@@ -109,7 +96,7 @@ def read_result(path) -> dict:
     if not (path / "result.json").is_file():
         raise FileNotFoundError(f"{path}: not a dualdeblur result (no result.json)")
     out = {"meta": json.loads((path / "result.json").read_text())}
-    for k in ("narrow", "wide"):
+    for k in LENSES:
         out[k] = read_image(path / f"{k}.png")
         out[f"depth_{k}"] = np.load(path / f"depth_{k}.npy")
         out[f"mdf_{k}"] = np.load(path / f"mdf_{k}.npy")

@@ -30,9 +30,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,8 +39,9 @@ import numpy as np
 
 from ._version import __version__
 from .blur import LensBlur
-from .camera import Lens, Rig, read_rig, write_rig
-from .data import read_image, write_image
+from .camera import LENSES, Lens, Rig, read_rig, write_rig
+from .geometry import splat_depth
+from .io import commit_output, prepare_output, read_image, write_image
 from .metrics import psnr
 from .poses import pose_grid
 from .trajectory import Trajectory, mdf_from_trajectory, scale_to_blur, shake_trajectory
@@ -58,7 +57,6 @@ __all__ = [
     "read_capture",
     "fill_rows_background",
     "render_view",
-    "splat_depth",
     "simulate",
     "unconstrained_setup",
     "write_capture",
@@ -148,45 +146,6 @@ def unconstrained_setup(rng, exposure_time: float = DEFAULT_EXPOSURE[1]):
 
 
 # ----------------------------------------------------------------------- rendering
-def splat_depth(depth, K_source, lens: Lens, baseline=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Forward-splat a depth map into another view of the same orientation (z-buffer).
-
-    Each source pixel ``x`` of depth ``Z`` lands at ``K_v K_s^-1 x + K_v b / Z``
-    (Eq. 4 with ``R = I``: the view sees ``X + b``); its depth is written to the
-    2x2 view pixels around that point and the nearest depth wins.
-
-    Parameters
-    ----------
-    depth : (Hs, Ws) float, metres (finite, > 0)
-    K_source : (3, 3) array_like, source intrinsics
-    lens : Lens, the view
-    baseline : (3,) metres, ``b`` with ``b[2] == 0``
-
-    Returns
-    -------
-    (H, W) float64 ndarray, metres; ``inf`` where no source pixel landed.
-    """
-    dep = np.asarray(depth, np.float64)
-    K_s = np.asarray(K_source, np.float64)
-    b = np.asarray(baseline, np.float64).reshape(3)
-    hs, ws = dep.shape
-    h, w = lens.shape
-    K_v = lens.K
-    A = K_v @ np.linalg.inv(K_s)
-    ys, xs = np.mgrid[0:hs, 0:ws].astype(np.float64)
-    u = A[0, 0] * xs + A[0, 1] * ys + A[0, 2] + K_v[0, 0] * b[0] / dep
-    v = A[1, 0] * xs + A[1, 1] * ys + A[1, 2] + K_v[1, 1] * b[1] / dep
-    zbuf = np.full(h * w, np.inf)
-    u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
-    zflat = dep.ravel()
-    for du in (0, 1):
-        for dv in (0, 1):
-            uu, vv = (u0 + du).ravel(), (v0 + dv).ravel()
-            ok = (uu >= 0) & (uu < w) & (vv >= 0) & (vv < h)
-            np.minimum.at(zbuf, vv[ok] * w + uu[ok], zflat[ok])
-    return zbuf.reshape(h, w)
-
-
 def fill_rows_background(z: np.ndarray) -> np.ndarray:
     """Fill ``inf`` entries of each row with the farther of the nearest finite neighbours.
 
@@ -271,7 +230,7 @@ def render_view(image, depth, K_source, lens: Lens, baseline=(0.0, 0.0, 0.0)):
     K_v = lens.K
     A = K_v @ np.linalg.inv(K_s)  # source pixel -> view pixel at infinity
     # 1) forward-splat depth with a z-buffer, fill disocclusions with background
-    zv = fill_rows_background(splat_depth(dep, K_s, lens, b))
+    zv = fill_rows_background(splat_depth(dep, K_s, K_v, (h, w), b))
     # 2) backward-warp colour with the view depth
     Ainv = np.linalg.inv(A)
     yv, xv = np.mgrid[0:h, 0:w].astype(np.float64)
@@ -433,7 +392,7 @@ def simulate(
     K_src = Lens.from_mm35(ws, hs, SOURCE_FOCAL_MM35, name="source").K
 
     views, depths, masks = {}, {}, {}
-    for which in ("narrow", "wide"):
+    for which in LENSES:
         v, z, occ = render_view(img, dep, K_src, rig.lens(which), rig.lens_baseline(which))
         views[which], depths[which], masks[f"disoccluded_{which}"] = v, z, occ
 
@@ -446,7 +405,7 @@ def simulate(
 
     grid = pose_grid(rig, _grid_range_px(traj, rig))
     blurred, mdfs = {}, {}
-    for which in ("narrow", "wide"):
+    for which in LENSES:
         lens = rig.lens(which)
         poses, weights = traj.poses_in(lens.exposure)
         op = LensBlur.from_rig(rig, which, depths[which], poses, weights, cache_maps=False)
@@ -456,7 +415,7 @@ def simulate(
         blurred[which] = np.clip(b, 0.0, 1.0).astype(np.float32)
         mdfs[which] = mdf_from_trajectory(traj, lens.exposure, grid)
     support = (mdfs["narrow"] > 0) | (mdfs["wide"] > 0)
-    for which in ("narrow", "wide"):
+    for which in LENSES:
         info[f"psnr_blurred_{which}"] = psnr(blurred[which], views[which])
         info[f"extent_px_{which}"] = float(
             traj.extent_px(
@@ -494,40 +453,7 @@ def _grid_range_px(traj: Trajectory, rig: Rig) -> float:
 
 
 # ----------------------------------------------------------------------- disk
-_IMAGE_NAMES = {"narrow": "narrow.png", "wide": "wide.png"}
-
-
-def _umask_mode(mode: int) -> int:
-    umask = os.umask(0)
-    os.umask(umask)
-    return mode & ~umask
-
-
-def prepare_output(path) -> Path:
-    """A hidden temporary folder beside ``path`` to write into (see :func:`commit_output`).
-
-    Refuses a ``path`` that exists and is not an empty folder: nothing the user
-    has is ever overwritten.
-    """
-    path = Path(path)
-    if path.exists() and (not path.is_dir() or any(path.iterdir())):
-        raise FileExistsError(f"{path} already exists and is not empty; choose another -o DIR")
-    parent = path.resolve().parent
-    if not parent.is_dir():
-        raise FileNotFoundError(f"{parent}: the folder for the output does not exist")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=parent))
-    tmp.chmod(_umask_mode(0o777))
-    return tmp
-
-
-def commit_output(tmp: Path, path: Path) -> None:
-    """Move a finished temporary folder into place (results appear whole or not at all)."""
-    path = Path(path)
-    for f in tmp.rglob("*"):
-        f.chmod(_umask_mode(0o777 if f.is_dir() else 0o666))
-    if path.exists():
-        path.rmdir()  # empty (checked before)
-    os.replace(tmp, path)
+_IMAGE_NAMES = {k: f"{k}.png" for k in LENSES}
 
 
 def write_capture(capture: Capture, path, *, bit_depth: int = 8) -> Path:

@@ -1,10 +1,10 @@
 """Single-image baselines that dualdeblur is compared with.
 
 * :func:`l0_blind_deblur` — uniform-kernel blind deblurring with an L0 gradient
-  prior (Pan, Hu, Su & Yang, CVPR 2014), see :mod:`dualdeblur.baselines.l0_uniform`
-  and ``docs/baselines.md``.
+  prior (Pan, Hu, Su & Yang, CVPR 2014), see :mod:`dualdeblur.baselines.l0`
+  (which also exports the steps) and ``docs/baselines.md``.
 """
 
-from .l0_uniform import L0Result, kernel_similarity, l0_blind_deblur
+from .l0 import L0Result, kernel_similarity, l0_blind_deblur
 
 __all__ = ["L0Result", "kernel_similarity", "l0_blind_deblur"]

@@ -1,48 +1,56 @@
 """The paper's experiments on simulated captures (Table S1, thesis Table 5.2, Figs. S1-S3).
 
-:mod:`.harness` runs every method on the same captures and scores them;
-:mod:`.tables` writes Table S1 and the ablation; :mod:`.analyses` the
-analyses of Figs. S1-S3; :mod:`.cli` the ``dualdeblur bench`` command.
+:mod:`.spec` holds the set-up every experiment shares (sizes, blur, settings,
+captures, argument checks); :mod:`.harness` runs every method on the same
+captures and scores them; :mod:`.tables` writes Table S1 and the ablation;
+one module per figure experiment (:mod:`.cor_sensitivity`,
+:mod:`.image_noise`, :mod:`.depth_noise`, :mod:`.homography_error`,
+:mod:`.psf_depth`, :mod:`.prior_effect`); :mod:`.gains` the mean gains over
+the blurred input from Table S1 CSV files. The ``dualdeblur bench`` command
+is :mod:`dualdeblur.cli.bench`.
 """
 
-from .analyses import (
-    cor_sensitivity,
-    depth_noise,
-    homography_error,
-    image_noise,
-    prior_effect,
-    psf_depth,
-)
+from .cor_sensitivity import cor_sensitivity
+from .depth_noise import depth_noise, noisy_depth
+from .gains import format_gains, mean_gains, read_scores
 from .harness import (
-    BORDER,
-    DEFAULT_SIZE,
     METHODS,
-    QUICK_SIZE,
+    TABLE_METHODS,
     Estimate,
-    bench_settings,
-    make_capture,
     pipeline_method,
     run_methods,
     score,
 )
-from .tables import ablation, table_s1
+from .homography_error import homography_error
+from .image_noise import image_noise
+from .prior_effect import mdf_errors, prior_effect
+from .psf_depth import psf_depth
+from .spec import BORDER, DEFAULT_SIZE, QUICK_SIZE, bench_settings, make_capture
+from .tables import ablation, ablation_steps, table_s1
 
 __all__ = [
     "BORDER",
     "DEFAULT_SIZE",
     "METHODS",
     "QUICK_SIZE",
+    "TABLE_METHODS",
     "Estimate",
     "ablation",
+    "ablation_steps",
     "bench_settings",
     "cor_sensitivity",
     "depth_noise",
+    "format_gains",
     "homography_error",
     "image_noise",
     "make_capture",
+    "mdf_errors",
+    "mean_gains",
+    "noisy_depth",
     "pipeline_method",
     "prior_effect",
     "psf_depth",
+    "read_scores",
     "run_methods",
     "score",
     "table_s1",

@@ -10,9 +10,12 @@ from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
-from ..synth import commit_output, prepare_output
+from ..io import commit_output, prepare_output
+from ..report import save_figure
 
 
 @contextmanager
@@ -63,6 +66,7 @@ def write_csv(path, columns: Sequence[str], rows: Iterable[Sequence]) -> Path:
 
 
 def write_json(path, data) -> Path:
+    """Write ``data`` as indented JSON (arrays, numpy scalars, paths and tuples as JSON)."""
     path = Path(path)
     path.write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
     return path
@@ -82,19 +86,12 @@ def _json_default(o):
 
 def pyplot():
     """matplotlib's pyplot on the Agg backend (no display needed)."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     return plt
 
 
 def save_png(fig, path) -> Path:
-    """Save a figure as PNG and close it."""
-    from ..report import save_figure
-
-    plt = pyplot()
+    """Save a figure as PNG (atomically, never over a file) and close it."""
     out = save_figure(fig, path)
     plt.close(fig)
     return out
@@ -117,6 +114,7 @@ def fmt_cell(v, digits: int = 2) -> str:
 
 
 def markdown_table(header: Sequence[str], rows: Iterable[Sequence[str]]) -> str:
+    """A markdown table of text cells, ending with a newline."""
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines) + "\n"

@@ -16,26 +16,25 @@ evaluation (DESIGN.md §3, "Baselines"):
     COR; depth from the deblurred pair.
 ``"homography"``
     The normal-camera method: DL-BMD's driver with the homography model
-    (``l_b = l_c = 0``, no depth) on each lens alone, without the DL prior
-    (Remarks 1-3); depth from the deblurred pair.
+    (:data:`dualdeblur.pipeline.HOMOGRAPHY`: no depth, ``l_b = l_c = 0``, no DL
+    prior) on each lens alone (Remarks 1-3); depth from the deblurred pair.
 ``"dl-bmd-noprior"``
-    DL-BMD without the DL prior (Fig. S3).
+    DL-BMD without the DL prior (:data:`dualdeblur.pipeline.NO_PRIOR`, Fig. S3).
 ``"l0-uniform"``
     One uniform kernel per image (Pan et al. 2014,
-    :func:`dualdeblur.baselines.l0_uniform.l0_blind_deblur`) on each image
-    alone; depth from the deblurred pair.
+    :func:`dualdeblur.baselines.l0_blind_deblur`) on each image alone; depth
+    from the deblurred pair.
 ``"dl-bmd"``
-    DL-BMD with its defaults (:func:`dualdeblur.pipeline.deblur`).
+    DL-BMD with its defaults (:func:`dualdeblur.pipeline.deblur`,
+    :data:`dualdeblur.pipeline.DL_BMD`).
 
-On request also variants (``"dl-bmd-simplex"``, ``"dl-bmd-roll"``, ...; see
-:data:`METHODS`), among them ``"dl-bmd-true-cor"``: DL-BMD with the COR held
-at the truth (an oracle for what the COR step could give),
-``"dl-bmd-true-cor-exact"`` the same with the exact adjoint in the latent step
-(:class:`dualdeblur.blur.WarpAdjoint` is poor far from the optical centre, see
-:func:`nonblind_deblur`), and ``"dl-bmd-true-depth-cor"`` with the depth held
-at the truth as well (what a right depth and COR could give the MDF and latent
-steps); ``"dl-bmd-cor"`` runs the paper's COR step, ``"dl-bmd-cor-compensated"``
-the compensated one (``Settings.cor_compensate``).
+On request also (see :data:`METHODS`): ``"dl-bmd-plain-prior"`` (the paper's
+plain DL prior, :data:`dualdeblur.pipeline.PLAIN_PRIOR`), ``"dl-bmd-cor"``
+(the paper's COR step, :data:`dualdeblur.pipeline.WITH_COR`),
+``"dl-bmd-true-cor"`` (DL-BMD with the COR held at the truth: an oracle for
+what the COR step could give) and ``"dl-bmd-true-depth-cor"`` (the depth
+held at the truth as well: what a right depth and COR could give the MDF and
+latent steps).
 
 Every method reports what comes out; nothing here is tuned per method.
 :func:`score` computes the paper's metrics against the truth.
@@ -46,12 +45,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 
 import cv2
 import numpy as np
 
-from ..blur import LensBlur, WarpAdjoint
+from ..baselines import l0_blind_deblur
+from ..blur import LensBlur
+from ..camera import LENSES
 from ..geometry import lens_cor
 from ..metrics import (
     bad_pixel_ratio,
@@ -65,37 +66,28 @@ from ..metrics import (
     ssim,
     vif,
 )
-from ..pipeline import Settings, Steps, deblur
+from ..pipeline import DL_BMD, HOMOGRAPHY, NO_PRIOR, PLAIN_PRIOR, WITH_COR, Settings, Steps, deblur
 from ..solve.depth import estimate_depth
 from ..solve.latent import TV_WEIGHT, tv_deblur
-from ..synth import DEFAULT_BLUR_PX, Capture, simulate
+from ..synth import Capture
+from .spec import BORDER, ORACLE_MAX_ITER, bench_settings
 
 __all__ = [
-    "BORDER",
-    "DEFAULT_SIZE",
-    "IMAGE_METRICS",
-    "TABLE_METHODS",
     "DEPTH_METRICS",
-    "LENSES",
+    "IMAGE_METRICS",
     "METHODS",
-    "MIN_SIDE",
-    "QUICK_SIZE",
+    "TABLE_METHODS",
     "Estimate",
-    "bench_settings",
-    "blur_for_size",
-    "make_capture",
+    "describe_steps",
+    "l0_kernel_size",
     "nonblind_deblur",
     "pair_depth",
     "pipeline_method",
+    "pose_aligned_psnr",
     "run_methods",
     "score",
 ]
 
-LENSES = ("narrow", "wide")
-
-#: Pixels cropped from every side before any metric: the blur model replicates
-#: the image border, which is not part of the scene.
-BORDER = 8
 #: Image metrics per lens, in the order of the tables.
 IMAGE_METRICS = (
     "psnr",
@@ -109,146 +101,6 @@ IMAGE_METRICS = (
 #: Depth metrics of the narrow view: PSNR (dB, peak = true depth range), RMSE
 #: (metres) and the share of pixels off by more than 5 % of the true depth.
 DEPTH_METRICS = ("depth_psnr", "depth_rmse", "bad_pixel_ratio")
-#: Smallest image side: VIF's 4-scale pyramid needs 72 px after the border crop.
-MIN_SIDE = 72 + 2 * BORDER
-
-#: Default image size (width, height) of both views for the full benchmarks,
-#: chosen from measured run times so that Table S1 (3 scenes x 3 configurations
-#: + the unconstrained protocol = 12 captures, all six methods) fits in an hour
-#: on 2 cores. Measured at commit d7d0275 on an idle 2-core machine, wall
-#: seconds per capture: motorcycle narrow-wide oracle 1.4 (fast adjoint; about
-#: 6 with the exact one), l0-uniform 0.7, homography 37, dl-bmd 40,
-#: dl-bmd-noprior 39 (about 125 s); layers-astronaut unconstrained 190 s;
-#: about 30 min for the table. The blind methods' time follows the pipeline
-#: (its pose support above all): re-measure when it changes.
-DEFAULT_SIZE = (192, 128)
-#: Image size of the ``quick`` mode (tests, smoke runs).
-QUICK_SIZE = (128, 96)
-#: View width (pixels) at which :data:`dualdeblur.synth.DEFAULT_BLUR_PX` is the
-#: blur: the default size of ``dualdeblur synth`` (half the 741 x 500 source).
-REFERENCE_WIDTH = 370
-#: The pose grid of the blind methods covers this many times the simulated blur
-#: (the pipeline's own defaults: 30 px grid for 15 px blur).
-GRID_MARGIN = 2.0
-#: The same in the quick mode (smaller grid, faster).
-QUICK_GRID_MARGIN = 1.5
-#: ADMM iterations of the oracle's non-blind deblurring (tv_deblur's default).
-ORACLE_MAX_ITER = 20
-#: ADMM iterations of the non-blind runs of the analyses in their quick mode.
-QUICK_NONBLIND_MAX_ITER = 10
-
-
-# ----------------------------------------------------------------------- settings
-def blur_for_size(size: tuple[int, int]) -> float:
-    """Largest blur (pixels, narrow lens) of a view of ``size``.
-
-    The blur of ``dualdeblur synth`` (:data:`dualdeblur.synth.DEFAULT_BLUR_PX`
-    at its default 370-px-wide views) scaled to the view width: the same hand
-    shake seen by a sensor with fewer pixels.
-
-    Parameters
-    ----------
-    size : (width, height), pixels
-
-    Returns
-    -------
-    float, pixels
-    """
-    return DEFAULT_BLUR_PX * size[0] / REFERENCE_WIDTH
-
-
-def bench_settings(blur_px: float, *, quick: bool = False, seed: int = 0) -> Settings:
-    """Base DL-BMD settings of the benchmarks.
-
-    Parameters
-    ----------
-    blur_px : float, pixels
-        Simulated blur on the narrow lens; the pose grid covers
-        ``GRID_MARGIN * blur_px``.
-    quick : bool
-        Two scales a factor 2 apart, one iteration each (the last in RGB),
-        five ADMM iterations per latent step and a pose grid of
-        ``QUICK_GRID_MARGIN * blur_px``: for tests and smoke runs only.
-    seed : int
-        Seed of the pipeline's pixel subsampling.
-
-    Returns
-    -------
-    Settings
-        The paper's defaults (5 scales x 6 iterations, ...) unless ``quick``.
-    """
-    max_blur = max(2.0, (QUICK_GRID_MARGIN if quick else GRID_MARGIN) * float(blur_px))
-    if quick:
-        return Settings(
-            n_scales=2,
-            scale_factor=0.5,
-            iterations=1,
-            rgb_iterations=1,
-            max_blur_px=max_blur,
-            latent_max_iter=5,
-            seed=seed,
-        )
-    return Settings(max_blur_px=max_blur, seed=seed)
-
-
-def check_size(size) -> tuple[int, int]:
-    """``(width, height)`` as ints, refusing sizes the metrics cannot score."""
-    try:
-        w, h = (int(v) for v in size)
-    except (TypeError, ValueError):
-        raise ValueError(f"size must be (width, height) in pixels, got {size!r}") from None
-    if min(w, h) < MIN_SIDE:
-        raise ValueError(
-            f"size {w}x{h} is too small: the metrics need at least {MIN_SIDE} px on each side "
-            f"(VIF after a {BORDER} px border); use e.g. --size {QUICK_SIZE[0]}x{QUICK_SIZE[1]}"
-        )
-    return w, h
-
-
-def make_capture(
-    scene,
-    *,
-    config: str = "narrow-wide",
-    protocol: str = "standard",
-    seed: int = 0,
-    size: tuple[int, int] = DEFAULT_SIZE,
-    blur_px: float | None = None,
-    noise: float | None = None,
-) -> Capture:
-    """Simulate the capture of a bundled scene that every method then sees.
-
-    Parameters
-    ----------
-    scene : dualdeblur.data.Scene
-    config : {"narrow-narrow", "narrow-wide", "wide-wide"}
-    protocol : {"standard", "unconstrained"}
-        ``"unconstrained"`` draws the exposure overlap and COR from ``seed``.
-    seed : int
-        ``rng`` of :func:`dualdeblur.synth.simulate` as it is, so that
-        ``dualdeblur synth --scene S --config C --seed N --size W H --blur-px B``
-        makes the same capture.
-    size : (width, height), pixels
-    blur_px : float, optional
-        Default :func:`blur_for_size`.
-    noise : float, optional
-        Noise standard deviation, grey levels of 255; default synth's.
-
-    Returns
-    -------
-    Capture
-    """
-    kw = {} if noise is None else {"noise": float(noise)}
-    return simulate(
-        scene.image,
-        scene.depth,
-        config=config,
-        blur_px=blur_for_size(size) if blur_px is None else float(blur_px),
-        rng=int(seed),
-        protocol=protocol,
-        size=tuple(size),
-        valid=scene.valid,
-        **kw,
-    )
 
 
 # ----------------------------------------------------------------------- estimate
@@ -332,7 +184,6 @@ def nonblind_deblur(
     tv_weight: float = TV_WEIGHT,
     max_iter: int = ORACLE_MAX_ITER,
     blurred=None,
-    fast_adjoint: bool = False,
 ) -> np.ndarray:
     """Non-blind TV deblurring of one lens with the true model, parts replaced.
 
@@ -353,17 +204,17 @@ def nonblind_deblur(
         ADMM iterations.
     blurred : (H, W, 3) float32, optional
         Default the capture's blurred image of that lens.
-    fast_adjoint : bool
-        Use :class:`dualdeblur.blur.WarpAdjoint` (forward warp as the
-        adjoint, as the pipeline's latent step does by default) instead of
-        the exact adjoint. Off: on unconstrained captures with a far COR the
-        approximate adjoint is 15-30 % off the exact one and the ADMM
-        diverges (a wide view restored to 5 dB instead of 36 dB, layers-astronaut,
-        seed 0, 192x128); the exact adjoint costs about 3 s per lens there.
 
     Returns
     -------
     (H, W, 3) float32 ndarray in [0, 1]
+
+    Notes
+    -----
+    The ADMM uses the operator's exact adjoint, not the fast approximate one
+    of the pipeline's latent step (:class:`dualdeblur.blur.WarpAdjoint`):
+    with a COR far from the optical centre (the unconstrained protocol) the
+    approximation is poor and the ADMM can diverge.
     """
     t = _truth(capture)
     rig = capture.rig if cor is None else capture.rig.with_cor(cor)
@@ -372,10 +223,7 @@ def nonblind_deblur(
     mdf = getattr(t, f"mdf_{which}") if mdf is None else mdf
     op = LensBlur.from_rig(rig, which, depth, poses, mdf, cache_maps=True)
     b = getattr(capture, which) if blurred is None else blurred
-    x = tv_deblur(
-        WarpAdjoint(op) if fast_adjoint else op, b, tv_weight=tv_weight, max_iter=max_iter
-    )
-    return _rgb(x)
+    return _rgb(tv_deblur(op, b, tv_weight=tv_weight, max_iter=max_iter))
 
 
 # ----------------------------------------------------------------------- methods
@@ -394,54 +242,84 @@ def method_oracle(capture: Capture, settings: Settings) -> Estimate:
 
 
 def _true_depth_step(truth) -> Callable:
-    """A depth step that sets both lenses' depth to the truth at the current scale."""
+    """A depth step that sets both lenses' depth to the truth at the current scale.
 
-    def step(state, settings) -> None:
+    The true depth maps are resized (nearest) to the scale's images; the whole
+    wide view counts as measured.
+    """
+
+    def true_depth_step(state, settings) -> None:
+        depth = {}
         for k in LENSES:
-            h, w = state["blurred_grey"][k].shape
+            h, w = state.blurred_grey[k].shape
             z = getattr(truth, f"depth_{k}")
-            state["depth"][k] = cv2.resize(z, (w, h), interpolation=cv2.INTER_NEAREST)
-        state["depth_wide_measured"] = np.ones(state["depth"]["wide"].shape, bool)
+            depth[k] = cv2.resize(z, (w, h), interpolation=cv2.INTER_NEAREST)
+        state.depth = depth
+        state.depth_wide_measured = np.ones(depth["wide"].shape, bool)
 
-    return step
+    return true_depth_step
+
+
+def describe_steps(steps: Steps) -> dict:
+    """The step functions of ``steps`` by name, for records (``run.json``, docstrings).
+
+    Returns
+    -------
+    dict stage -> str or None
+        ``"depth_step"``, ``"CorStep(max_pixels=60000, ...)"``,
+        ``"MdfStep(prior=window_prior)"``, ... (``None``: the stage is off).
+    """
+    return {name: _describe(fn) for name, fn in steps.items()}
+
+
+def _describe(obj) -> str | None:
+    if obj is None:
+        return None
+    if is_dataclass(obj) and not isinstance(obj, type):
+        inner = ", ".join(f"{f.name}={_describe(getattr(obj, f.name))}" for f in fields(obj))
+        return f"{type(obj).__name__}({inner})"
+    return getattr(obj, "__name__", None) or repr(obj)
 
 
 def pipeline_method(
-    name: str = "dl-bmd", *, true_cor: bool = False, true_depth: bool = False, **overrides
+    name: str = "dl-bmd",
+    *,
+    steps: Steps = DL_BMD,
+    true_cor: bool = False,
+    true_depth: bool = False,
 ) -> MethodFn:
-    """A method that runs :func:`dualdeblur.pipeline.deblur` with settings overridden.
+    """A method that runs :func:`dualdeblur.pipeline.deblur` with the steps ``steps``.
 
     Parameters
     ----------
     name : str
         For the docstring of the returned function.
+    steps : Steps
+        The pipeline's step functions (:data:`dualdeblur.pipeline.DL_BMD`,
+        :data:`~dualdeblur.pipeline.NO_PRIOR`, :data:`~dualdeblur.pipeline.HOMOGRAPHY`, ...).
     true_cor : bool
         Start the COR at the truth instead of the optical centre (an oracle
-        diagnostic: with the COR step off, as by default, it stays there).
+        diagnostic: without a COR step, as by default, it stays there).
     true_depth : bool
         Replace the depth step by the true depth of both lenses (resized to
         each scale; an oracle diagnostic). The centring still moves the
         latent images, so the held depth is off their gauge by the MDFs'
         mean pose (a few pixels at depth edges).
-    **overrides
-        Fields of :class:`dualdeblur.pipeline.Settings` replaced in the base
-        settings (e.g. ``prior="none"``, ``estimate_cor=False``,
-        ``model="homography"``).
 
     Returns
     -------
     callable(capture, settings) -> Estimate
         Blind: the rig's COR is reset to the optical centre first (unless
-        ``true_cor``). With
-        ``model="homography"`` (no depth) the depth is estimated from the
-        deblurred pair.
+        ``true_cor``). With no depth step (``steps.depth is None``, the
+        normal camera) the depth is estimated from the deblurred pair.
     """
+    if not isinstance(steps, Steps):
+        raise TypeError(f"steps must be a dualdeblur.pipeline.Steps, got {type(steps).__name__}")
 
     def run(capture: Capture, settings: Settings) -> Estimate:
-        s = replace(settings, **overrides)
         rig = capture.rig.with_cor(_truth(capture).cor) if true_cor else _blind_rig(capture)
-        steps = Steps(depth=_true_depth_step(_truth(capture))) if true_depth else None
-        res = deblur(capture.narrow, capture.wide, rig, settings=s, steps=steps)
+        used = replace(steps, depth=_true_depth_step(_truth(capture))) if true_depth else steps
+        res = deblur(capture.narrow, capture.wide, rig, settings=settings, steps=used)
         n, w = _rgb(res.narrow), _rgb(res.wide)
         extra = {
             "cor": res.cor,
@@ -450,13 +328,16 @@ def pipeline_method(
             "mdf_wide": res.mdf_wide,
             "timings": dict(res.timings),
         }
-        if s.model == "homography":
-            zn, zw = pair_depth(capture, n, w, s)
+        if used.depth is None:
+            zn, zw = pair_depth(capture, n, w, settings)
             return Estimate(n, w, zn, zw, "pair", extra)
         return Estimate(n, w, res.depth_narrow, res.depth_wide, "method", extra)
 
+    oracle = [s for s, on in (("true COR", true_cor), ("true depth", true_depth)) if on]
     run.__name__ = f"method_{name.replace('-', '_')}"
-    run.__doc__ = f"{name}: pipeline.deblur with Settings overrides {overrides or 'none'}."
+    run.__doc__ = f"{name}: pipeline.deblur with steps {describe_steps(steps)}" + (
+        f", {' and '.join(oracle)}." if oracle else "."
+    )
     return run
 
 
@@ -467,8 +348,6 @@ def l0_kernel_size(settings: Settings) -> int:
 
 def method_l0_uniform(capture: Capture, settings: Settings) -> Estimate:
     """Uniform-kernel L0 blind deblurring (Pan et al. 2014) of each image alone (its defaults)."""
-    from ..baselines.l0_uniform import l0_blind_deblur
-
     ks = l0_kernel_size(settings)
     out, extra = {}, {}
     for k in LENSES:
@@ -483,25 +362,15 @@ def method_l0_uniform(capture: Capture, settings: Settings) -> Estimate:
 METHODS: dict[str, MethodFn] = {
     "blurred": method_blurred,
     "oracle": method_oracle,
-    "homography": pipeline_method("homography", model="homography", prior="none"),
-    "dl-bmd-noprior": pipeline_method("dl-bmd-noprior", prior="none"),
+    "homography": pipeline_method("homography", steps=HOMOGRAPHY),
+    "dl-bmd-noprior": pipeline_method("dl-bmd-noprior", steps=NO_PRIOR),
     "l0-uniform": method_l0_uniform,
     "dl-bmd": pipeline_method("dl-bmd"),
-    "dl-bmd-l0-start": pipeline_method("dl-bmd-l0-start", start="uniform"),
-    "dl-bmd-simplex": pipeline_method("dl-bmd-simplex", mdf_constraint="simplex"),
-    "dl-bmd-roll": pipeline_method("dl-bmd-roll", max_roll_px=None),
-    "dl-bmd-plain-prior": pipeline_method("dl-bmd-plain-prior", prior="plain"),
-    "dl-bmd-prior-focal": pipeline_method("dl-bmd-prior-focal", prior_focal=True),
+    "dl-bmd-plain-prior": pipeline_method("dl-bmd-plain-prior", steps=PLAIN_PRIOR),
     "dl-bmd-true-cor": pipeline_method("dl-bmd-true-cor", true_cor=True),
-    "dl-bmd-cor": pipeline_method("dl-bmd-cor", estimate_cor=True),
-    "dl-bmd-cor-compensated": pipeline_method(
-        "dl-bmd-cor-compensated", estimate_cor=True, cor_compensate=True
-    ),
-    "dl-bmd-true-cor-exact": pipeline_method(
-        "dl-bmd-true-cor-exact", true_cor=True, fast_adjoint=False
-    ),
+    "dl-bmd-cor": pipeline_method("dl-bmd-cor", steps=WITH_COR),
     "dl-bmd-true-depth-cor": pipeline_method(
-        "dl-bmd-true-depth-cor", true_cor=True, true_depth=True, fast_adjoint=False
+        "dl-bmd-true-depth-cor", true_cor=True, true_depth=True
     ),
 }
 #: The methods ``table-s1`` runs by default (the paper's table; the others on request).

@@ -18,13 +18,25 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
+from ..camera import LENSES
 from ..data import SCENES, load_scene
 from ..metrics import MAX_ALIGN_SHIFT_PX, psnr
-from ..synth import CONFIGS
+from ..pipeline import (
+    DL_BMD,
+    NO_PRIOR,
+    WITH_COR,
+    CorStep,
+    MdfStep,
+    Steps,
+    no_prior,
+    plain_prior,
+    window_prior,
+)
 from ._output import (
     fmt_cell,
     markdown_table,
@@ -36,30 +48,35 @@ from ._output import (
     write_json,
 )
 from .harness import (
-    BORDER,
-    DEFAULT_SIZE,
-    LENSES,
     METHODS,
-    QUICK_SIZE,
     TABLE_METHODS,
-    bench_settings,
-    blur_for_size,
-    check_size,
-    make_capture,
+    describe_steps,
     pipeline_method,
     run_methods,
     score,
 )
+from .spec import (
+    BORDER,
+    DEFAULT_SIZE,
+    QUICK_SIZE,
+    bench_settings,
+    blur_for_size,
+    check_configs,
+    check_scenes,
+    check_seeds,
+    check_size,
+    make_capture,
+)
 
 __all__ = [
+    "ABLATION_PRIORS",
     "ABLATION_VARIANTS",
     "CSV_COLUMNS",
     "PAPER_TABLE_5_2",
     "PAPER_TABLE_S1",
     "UNCONSTRAINED",
     "ablation",
-    "check_scenes",
-    "check_seeds",
+    "ablation_steps",
     "table_s1",
 ]
 
@@ -94,15 +111,19 @@ PAPER_TABLE_S1 = {
     },
 }
 
-#: The ablation's variants: DL prior (default ``"window"``) on/off x COR step on/off.
-ABLATION_VARIANTS = {
+#: The ablation's variants: the pipeline's steps with the DL prior (the window
+#: prior, or the one ``ablation(prior=...)`` names) on/off x the COR step on/off;
+#: ``None``: the method of :data:`dualdeblur.bench.harness.METHODS` of that name.
+ABLATION_VARIANTS: dict[str, Steps | None] = {
     "blurred": None,
-    "no-prior-no-cor": {"prior": "none", "estimate_cor": False},
-    "no-prior-cor": {"prior": "none", "estimate_cor": True},
-    "prior-no-cor": {"estimate_cor": False},
-    "prior-cor": {"estimate_cor": True},
+    "no-prior-no-cor": NO_PRIOR,
+    "no-prior-cor": Steps(cor=CorStep(), mdf=MdfStep(prior=no_prior)),
+    "prior-no-cor": DL_BMD,
+    "prior-cor": WITH_COR,
     "oracle": None,
 }
+#: The MDF step of the "with prior" variants for each ``ablation(prior=...)``.
+ABLATION_PRIORS = {"window": MdfStep(prior=window_prior), "plain": MdfStep(prior=plain_prior)}
 _ABLATION_TITLES = {
     "blurred": "Blur",
     "no-prior-no-cor": "W/o prior, W/o COR",
@@ -119,43 +140,6 @@ PAPER_TABLE_5_2 = {
 
 
 # ----------------------------------------------------------------------- checks
-def check_scenes(scenes) -> tuple[str, ...]:
-    """Scene names as a tuple, refusing unknown or no scenes."""
-    if isinstance(scenes, str):
-        scenes = [scenes]
-    out = tuple(scenes)
-    if not out:
-        raise ValueError(f"no scene given; choose from {', '.join(SCENES)}")
-    for s in out:
-        if s not in SCENES:
-            raise ValueError(f"unknown scene {s!r}; expected one of {', '.join(SCENES)}")
-    return out
-
-
-def check_seeds(seeds) -> tuple[int, ...]:
-    """Seeds as a tuple of non-negative ints."""
-    if isinstance(seeds, (int, np.integer)):
-        seeds = [seeds]
-    out = []
-    for s in seeds:
-        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
-            raise ValueError(f"seeds must be non-negative integers, got {s!r}")
-        out.append(int(s))
-    if not out:
-        raise ValueError("no seed given; give at least one seed, e.g. 0")
-    return tuple(out)
-
-
-def _check_configs(configs) -> tuple[str, ...]:
-    if isinstance(configs, str):
-        configs = [configs]
-    out = tuple(configs)
-    for c in out:
-        if c not in CONFIGS:
-            raise ValueError(f"unknown configuration {c!r}; expected one of {', '.join(CONFIGS)}")
-    return out
-
-
 def _defaults(scenes, seeds, size, quick):
     scenes = check_scenes((SCENES[:1] if quick else SCENES) if scenes is None else scenes)
     seeds = check_seeds((0,) if seeds is None else seeds)
@@ -242,7 +226,7 @@ def table_s1(
         windows, random COR; thesis §5.5.2).
     blur_px : float, optional
         Largest blur on the narrow lens (pixels); default
-        :func:`dualdeblur.bench.harness.blur_for_size`.
+        :func:`dualdeblur.bench.spec.blur_for_size`.
     progress : callable(str), optional
         One line per (scene, configuration, seed, method) with its time.
 
@@ -261,7 +245,7 @@ def table_s1(
     their own get the depth of their output pair (DL-BMD's depth step, once).
     """
     scenes, seeds, size = _defaults(scenes, seeds, size, quick)
-    configs = _check_configs(configs)
+    configs = check_configs(configs)
     if not configs and not unconstrained:
         raise ValueError("nothing to run: give a configuration or unconstrained=True")
     fns = {m: METHODS[m] for m in _check_methods(methods)}
@@ -477,7 +461,8 @@ def ablation(
 
     On the unconstrained protocol (narrow-wide, exposure overlap 10-100 %, COR
     in a +-30 cm cube, drawn from each seed), every capture is deblurred by
-    four variants of DL-BMD (``Settings(prior=..., estimate_cor=...)``), next
+    four variants of DL-BMD (the steps of :func:`ablation_steps`: the DL prior
+    on/off x the COR step :class:`dualdeblur.pipeline.CorStep` on/off), next
     to the blurred input and the non-blind oracle. Without the COR step the
     COR stays at its start, the optical centre.
 
@@ -497,19 +482,13 @@ def ablation(
         ``csv`` (``ablation.csv``), ``markdown`` (``ablation.md``), ``means``,
         ``seconds``, ``wall_s``.
     """
-    if prior not in ("window", "plain"):
-        raise ValueError(f"prior must be 'window' or 'plain' for the ablation, got {prior!r}")
+    variants = ablation_steps(prior)
     scenes, seeds, size = _defaults(scenes, seeds, size, quick)
     blur = blur_for_size(size) if blur_px is None else float(blur_px)
-    fns = {}
-    for name, over in ABLATION_VARIANTS.items():
-        if over is None:
-            fns[name] = METHODS[name]
-        else:
-            over = dict(over)
-            if over.get("prior") != "none":
-                over["prior"] = prior
-            fns[name] = pipeline_method(name, **over)
+    fns = {
+        name: METHODS[name] if steps is None else pipeline_method(name, steps=steps)
+        for name, steps in variants.items()
+    }
     loaded = {}
 
     def maker(scene, seed):
@@ -554,7 +533,9 @@ def ablation(
                 "blur_px": blur,
                 "quick": quick,
                 "prior": prior,
-                "variants": {k: v for k, v in ABLATION_VARIANTS.items()},
+                "variants": {
+                    k: None if v is None else describe_steps(v) for k, v in variants.items()
+                },
                 "border_px": BORDER,
                 "mean_seconds_per_capture": seconds,
                 "wall_s": wall,
@@ -568,6 +549,32 @@ def ablation(
         "seconds": seconds,
         "wall_s": wall,
     }
+
+
+def ablation_steps(prior: str = "window") -> dict[str, Steps | None]:
+    """The ablation's variants with the DL prior ``prior``.
+
+    Parameters
+    ----------
+    prior : {"window", "plain"}
+        The MDF step of the "with prior" variants: :data:`ABLATION_PRIORS`
+        (``"window"``: :func:`dualdeblur.pipeline.window_prior`, the default;
+        ``"plain"``: the paper's :func:`dualdeblur.pipeline.plain_prior`).
+
+    Returns
+    -------
+    dict name -> Steps or None
+        :data:`ABLATION_VARIANTS` with the "with prior" variants' MDF step
+        replaced; ``None`` for the methods of
+        :data:`dualdeblur.bench.harness.METHODS` (blurred, oracle).
+    """
+    if prior not in ABLATION_PRIORS:
+        raise ValueError(f"prior must be 'window' or 'plain' for the ablation, got {prior!r}")
+    out = {}
+    for name, steps in ABLATION_VARIANTS.items():
+        with_prior = steps is not None and getattr(steps.mdf, "prior", no_prior) is not no_prior
+        out[name] = replace(steps, mdf=ABLATION_PRIORS[prior]) if with_prior else steps
+    return out
 
 
 def _ablation_markdown(means, rows, fns, scenes, seeds, size, blur, quick, prior, seconds, wall):
@@ -641,7 +648,8 @@ def _ablation_markdown(means, rows, fns, scenes, seeds, size, blur, quick, prior
         f"{', '.join(map(str, seeds))}. Unconstrained protocol: narrow-wide, views "
         f"{size[0]}x{size[1]} px, largest blur {blur:.1f} px on the narrow lens, exposure "
         "overlap 10-100 % and COR in a +-30 cm cube drawn per seed. 'W/ prior' is "
-        f"`Settings(prior={prior!r})`; 'W/o COR' keeps the COR at the optical centre. "
+        f"`MdfStep(prior={prior}_prior)`; 'W/ COR' runs `CorStep()`, 'W/o COR' keeps the "
+        "COR at the optical centre. "
         f"Metrics after cropping {BORDER} px from every side; 'aligned' after the best "
         "translation, 'pose-aligned' after the best camera pose about the true COR with the "
         "true depth (a blind estimate is defined up to a global pose)."

@@ -24,12 +24,12 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..blur import LensBlur
+from ..camera import LENSES
 from ._bins import iter_bins
 
 __all__ = [
     "COR_BOUND_M",
     "bin_mask",
-    "compensating_poses",
     "estimate_cor",
     "gradient_features",
     "median_depth",
@@ -101,54 +101,6 @@ def _downscale(rig, images, depths, max_pixels):
     return rig2, imgs, deps
 
 
-def compensating_poses(rig, poses, cor, cor_ref, depths: dict) -> np.ndarray:
-    """The poses that move each lens's centre pixel as ``poses`` did about ``cor_ref``.
-
-    A rotation ``R`` about ``c`` is a rotation about the optical centre plus
-    the translation ``(I - R) c`` (Eq. 4), whose image motion at depth ``Z``
-    a pan/tilt mimics there. An MDF estimated with the COR at ``cor_ref`` has
-    absorbed that part: moving the COR to ``cor`` with the MDF held fixed
-    adds the translation's motion a second time, and the COR step then
-    prefers the COR the MDF was fitted with. These poses undo it: each pose's
-    (tilt, pan) is changed so that the centre pixel of both lenses, at their
-    ``depths``, lands where it did with ``cor_ref`` (first order, least squares
-    over the two lenses; :func:`dualdeblur.solve.start.pan_tilt_jacobian`);
-    what is left is the depth-dependent part of the translation, the part
-    that tells the COR. Ours.
-
-    Parameters
-    ----------
-    rig : Rig
-    poses : (N, 3) radians
-    cor, cor_ref : (3,) metres, wide frame
-    depths : {"narrow", "wide": float}, metres (``inf`` allowed)
-        The depth at which each lens's motion is kept (e.g. its median depth).
-
-    Returns
-    -------
-    (N, 3) float64 radians (roll unchanged)
-    """
-    from ..geometry import lens_cor, map_pixels
-    from .start import pan_tilt_jacobian
-
-    poses = np.asarray(poses, np.float64).reshape(-1, 3)
-    jac, diff = [], []
-    for k in ("narrow", "wide"):
-        lens = rig.lens(k)
-        centre = np.array([lens.principal_point], np.float64)
-        c_new = lens_cor(cor, rig.lens_baseline(k))
-        c_old = lens_cor(cor_ref, rig.lens_baseline(k))
-        z = float(depths[k])
-        moved_old = map_pixels(centre, z, poses, lens.K, c_old)[:, 0]
-        moved_new = map_pixels(centre, z, poses, lens.K, c_new)[:, 0]
-        jac.append(pan_tilt_jacobian(lens, depth=z, cor=c_new))
-        diff.append((moved_old - moved_new).T)  # (2, N)
-    step = np.linalg.lstsq(np.concatenate(jac), np.concatenate(diff), rcond=None)[0]
-    out = poses.copy()
-    out[:, :2] += step.T
-    return out
-
-
 def estimate_cor(
     rig,
     latents: dict,
@@ -164,7 +116,6 @@ def estimate_cor(
     border: int = 4,
     max_pixels: int | None = 60000,
     max_nfev: int = 30,
-    compensate: bool = False,
 ) -> tuple[np.ndarray, dict]:
     """Estimate the centre of rotation (metres, wide frame) from both lenses.
 
@@ -181,12 +132,6 @@ def estimate_cor(
     fraction, bins, border : per-bin thresholding of ``|g(B)|`` (:func:`bin_mask`)
     max_pixels : int, downscale the images for this step above this many pixels
     max_nfev : int, cap on residual evaluations (each one reblurs both images)
-    compensate : bool
-        Evaluate each COR with the poses of :func:`compensating_poses` (each
-        lens's motion at its median depth kept as the MDFs were fitted, at
-        ``cor0``) instead of the poses themselves: the fixed MDFs then see
-        only the depth-dependent part of a change of COR. Ours; the paper
-        holds the MDFs as they are (False).
 
     Returns
     -------
@@ -195,28 +140,22 @@ def estimate_cor(
     """
     cor0 = np.asarray(rig.cor if cor0 is None else cor0, np.float64).reshape(3)
     cor0 = np.clip(cor0, -bound * 0.999, bound * 0.999)
-    images = {k: {"latent": latents[k], "blurred": blurred[k]} for k in ("narrow", "wide")}
+    images = {k: {"latent": latents[k], "blurred": blurred[k]} for k in LENSES}
     rig_s, images, deps = _downscale(rig, images, depths, max_pixels)
     poses = np.asarray(poses, np.float64)
     data = {}
-    for k in ("narrow", "wide"):
+    for k in LENSES:
         w = np.asarray(mdfs[k], np.float64)
         act = w > 0
         gb = gradient_features(images[k]["blurred"])
         mask = bin_mask(gb, bins=bins, fraction=fraction, border=border)
         data[k] = (poses[act], w[act], gb[:, mask], mask, deps[k], images[k]["latent"])
 
-    pivots = {k: median_depth(deps[k]) for k in ("narrow", "wide")}
-    active = {k: np.asarray(mdfs[k], np.float64) > 0 for k in ("narrow", "wide")}
-
     def residual(c):
         out = []
         r = rig_s.with_cor(c)
-        moved = compensating_poses(rig_s, poses, c, cor0, pivots) if compensate else None
-        for k in ("narrow", "wide"):
+        for k in LENSES:
             p, w, gbm, mask, dep, lat = data[k]
-            if compensate:
-                p = moved[active[k]]
             op = LensBlur.from_rig(r, k, dep, p, w, cache_maps=False)
             g = gradient_features(op.forward(lat))
             out.append((g[:, mask] - gbm).ravel())

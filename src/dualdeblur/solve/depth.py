@@ -40,7 +40,8 @@ import numpy as np
 from scipy import ndimage
 
 from ..camera import Rig
-from ..synth import splat_depth
+from ..colour import grey
+from ..geometry import splat_depth
 
 __all__ = [
     "DEFAULT_DEPTH_BOUNDS",
@@ -170,12 +171,6 @@ def _check_image(image, rig: Rig, which: str) -> np.ndarray:
     if not np.all(np.isfinite(img)):
         raise ValueError(f"{which} image has NaN or inf pixels")
     return img
-
-
-def _grey(img: np.ndarray) -> np.ndarray:
-    if img.ndim == 3:
-        img = cv2.cvtColor(np.ascontiguousarray(img, np.float32), cv2.COLOR_RGB2GRAY)
-    return np.ascontiguousarray(img, np.float32)
 
 
 # ----------------------------------------------------------------------- warps
@@ -397,7 +392,7 @@ def estimate_depth(
     ``Z = f_n |l_b| / (-F . l_b[:2] / |l_b[:2]|)``. The component of ``F``
     across the baseline is ignored. The paper used Ce Liu's optical flow with
     its defaults; this uses OpenCV's DIS (docs/depth.md compares the choices).
-    The flow runs on grey images (RGB is converted with ITU-R BT.601 weights).
+    The flow runs on grey images (RGB: the channel mean, :func:`dualdeblur.colour.grey`).
     """
     near, far = _check_bounds(depth_bounds)
     b = _baseline_xy(rig)
@@ -406,8 +401,8 @@ def estimate_depth(
     n_img = _check_image(narrow, rig, "narrow")
     w_img = _check_image(wide, rig, "wide")
 
-    i0 = _grey(n_img)
-    i1 = _grey(warp_wide_to_narrow(w_img, rig))
+    i0 = grey(n_img)
+    i1 = grey(warp_wide_to_narrow(w_img, rig))
     f = np.asarray(fn(i0, i1), np.float32)
     if f.shape != i0.shape + (2,):
         raise ValueError(f"flow returned shape {f.shape}, expected {i0.shape + (2,)}")
@@ -494,8 +489,9 @@ def wide_from_narrow_depth(
     Notes
     -----
     1. Splat: a narrow-frame point ``Y`` is at ``Y - l_b`` in the wide frame,
-       so :func:`dualdeblur.synth.splat_depth` with ``K_source = K_n``,
-       ``lens = rig.wide`` and ``baseline = -l_b`` (z-buffer, nearest wins).
+       so :func:`dualdeblur.geometry.splat_depth` with ``K_source = K_n``,
+       ``K_view = K_w``, ``view_shape = rig.wide.shape`` and ``baseline = -l_b``
+       (z-buffer, nearest wins).
     2. Field of view: along the baseline's dominant image axis (rows for a
        mostly horizontal baseline, columns otherwise), the span between the
        first and last splatted pixel. Holes inside it are disocclusions (the
@@ -524,7 +520,9 @@ def wide_from_narrow_depth(
         raise ValueError("depth_narrow has no finite value to map into the wide view")
     dn = np.where(known, np.clip(dn, near, far), np.inf)  # inf: splats nothing
 
-    z = splat_depth(dn, rig.narrow.K, rig.wide, -np.asarray(rig.baseline, np.float64))
+    z = splat_depth(
+        dn, rig.narrow.K, rig.wide.K, rig.wide.shape, -np.asarray(rig.baseline, np.float64)
+    )
     hit = np.isfinite(z)
     if not hit.any():
         raise ValueError("no narrow depth sample lands in the wide view; check the rig")

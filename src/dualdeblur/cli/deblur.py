@@ -1,0 +1,190 @@
+"""``dualdeblur deblur``: blind deblurring of a dual-lens capture with DL-BMD."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..camera import LENSES, Rig, read_rig
+from ..io import read_image
+from ..pipeline import Settings, deblur
+from ..results import write_result
+from ._common import CLIError, DefaultsFormatter, check_new_output, log, progress, warn
+
+__all__ = ["add_parser", "depth_warning", "run"]
+
+#: The defaults of the options, from the library's.
+_DEFAULTS = Settings()
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``deblur`` sub-command to ``subparsers`` (what ``add_subparsers()`` returned)."""
+    p = subparsers.add_parser(
+        "deblur",
+        help="blind deblurring of a dual-lens capture (DL-BMD)",
+        description=(
+            "Deblur a dual-lens capture with DL-BMD: both sharp images, a depth map per lens "
+            "and the MDF of each lens, coarse to fine, about a fixed centre of rotation (COR). "
+            "Reads CAPTURE_DIR (narrow.png, wide.png, rig.toml) or --narrow/--wide/--rig; "
+            "writes OUT: narrow.png, wide.png (the input's bit depth), depth_*.npy (metres) "
+            "and previews, mdf_*.npy, poses.npy, result.json (COR, settings, timings, depth "
+            "check) and report.png. A warning, printed even with -q, flags depth maps made "
+            "from views that disagree across the baseline (as unequal exposure windows make "
+            "them). The paper's ablations and baselines: 'dualdeblur bench'."
+        ),
+        formatter_class=DefaultsFormatter,
+    )
+    p.add_argument(
+        "capture",
+        type=Path,
+        nargs="?",
+        metavar="CAPTURE_DIR",
+        help="capture folder with narrow.png, wide.png and rig.toml",
+    )
+    p.add_argument(
+        "--narrow", type=Path, metavar="PNG", help="blurred narrow image (instead of CAPTURE_DIR)"
+    )
+    p.add_argument("--wide", type=Path, metavar="PNG", help="blurred wide image")
+    p.add_argument("--rig", type=Path, metavar="TOML", help="rig TOML (see dualdeblur.camera)")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="OUT",
+        help="result folder to create (must not exist, or be empty)",
+    )
+    p.add_argument(
+        "--scales", type=int, default=_DEFAULTS.n_scales, metavar="N", help="number of scales"
+    )
+    p.add_argument(
+        "--iterations",
+        type=int,
+        default=_DEFAULTS.iterations,
+        metavar="N",
+        help="alternations per scale",
+    )
+    p.add_argument(
+        "--final-iterations",
+        type=int,
+        metavar="N",
+        help="alternations at the finest scale (default: --iterations); fewer is faster",
+    )
+    p.add_argument(
+        "--max-blur-px",
+        type=float,
+        default=_DEFAULTS.max_blur_px,
+        metavar="PX",
+        help="largest blur the pose grid covers, pixels on the longer lens",
+    )
+    p.add_argument(
+        "--cor",
+        type=float,
+        nargs=3,
+        metavar=("X", "Y", "Z"),
+        help="the fixed COR, metres, wide-lens frame (default: the rig file's)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=_DEFAULTS.seed,
+        metavar="N",
+        help="seed of the MDF step's pixel subsampling; the same seed gives the same result",
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+    return p
+
+
+def _read_pair(args) -> tuple[np.ndarray, np.ndarray, Rig, list[str], int]:
+    """The blurred narrow and wide images (RGB), the rig, the input paths and the bit depth."""
+    if args.capture is not None:
+        if args.narrow or args.wide or args.rig:
+            raise CLIError("give CAPTURE_DIR or --narrow/--wide/--rig, not both")
+        if not args.capture.is_dir():
+            raise CLIError(f"{args.capture}: no such capture folder")
+        paths = (args.capture / "narrow.png", args.capture / "wide.png", args.capture / "rig.toml")
+    else:
+        missing = [
+            n
+            for n, v in (("--narrow", args.narrow), ("--wide", args.wide), ("--rig", args.rig))
+            if v is None
+        ]
+        if missing:
+            raise CLIError(f"no capture: give CAPTURE_DIR, or {', '.join(missing)}")
+        paths = (args.narrow, args.wide, args.rig)
+    rig = read_rig(paths[2])
+    imgs = []
+    for which, path in zip(LENSES, paths[:2], strict=True):
+        img = read_image(path)
+        if img.ndim == 2:
+            img = np.repeat(img[..., None], 3, axis=2)
+        lens = rig.lens(which)
+        if img.shape[:2] != lens.shape:
+            raise CLIError(
+                f"{path} is {img.shape[1]}x{img.shape[0]} but {paths[2]} says the "
+                f"{which} lens is {lens.width}x{lens.height}; fix the rig or the image"
+            )
+        imgs.append(img)
+    depth = 16 if cv2.imread(str(paths[0]), cv2.IMREAD_UNCHANGED).dtype == np.uint16 else 8
+    return imgs[0], imgs[1], rig, [str(p) for p in paths], depth
+
+
+def depth_warning(misregistration_px: float) -> str:
+    """The warning of ``dualdeblur deblur`` for a depth map it cannot vouch for.
+
+    Parameters
+    ----------
+    misregistration_px : float
+        The views' offset across the baseline, pixels of the full-size narrow
+        view (:attr:`dualdeblur.pipeline.Result.depth_misregistration_px`).
+    """
+    return (
+        f"dualdeblur deblur: warning: the deblurred views are {abs(misregistration_px):.1f} px "
+        "apart across the baseline, where a stereo pair agrees: they sit at different camera "
+        "poses (unequal exposure windows do this: each view sits at the mean pose of its own "
+        "window), and the part of that offset along the baseline is read as disparity, so "
+        "the depth maps may be wrong. Check the exposure windows and the baseline in the rig "
+        "file."
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Deblur the capture of ``args`` and write the result folder; returns 0."""
+    check_new_output(args.output)  # refuse an existing output before any work
+    narrow, wide, rig, paths, bit_depth = _read_pair(args)
+    if args.cor is not None:
+        rig = rig.with_cor(args.cor)
+    settings = Settings(
+        n_scales=args.scales,
+        iterations=args.iterations,
+        final_iterations=args.final_iterations,
+        max_blur_px=args.max_blur_px,
+        seed=args.seed,
+    )
+    log(
+        args,
+        f"deblur: {paths[0]} + {paths[1]}, {rig.narrow.width}x{rig.narrow.height}, "
+        f"{settings.n_scales} scales x {settings.iterations} iterations",
+    )
+    res = deblur(narrow, wide, rig, settings=settings, progress=progress(args, "deblur"))
+    write_result(
+        res,
+        args.output,
+        blurred={"narrow": narrow, "wide": wide},
+        bit_depth=bit_depth,
+        meta={"inputs": paths},
+    )
+    if not res.depth_trusted:
+        warn(depth_warning(res.depth_misregistration_px))
+    t = res.timings
+    log(
+        args,
+        f"deblur: COR {np.round(res.cor, 3).tolist()} m; time {t['total']:.1f} s "
+        f"(depth {t['depth']:.1f}, COR {t['cor']:.1f}, MDF {t['mdf']:.1f}, latent "
+        f"{t['latent']:.1f}); wrote {args.output}",
+    )
+    return 0

@@ -1,0 +1,368 @@
+"""Image and depth files, and output folders written whole or not at all.
+
+The one place where the package touches image files: every reader returns the
+package's array conventions and every writer is atomic (a temporary file or
+folder beside the target, renamed into place when complete).
+
+Conventions
+-----------
+Images are float32 in [0, 1], ``(H, W)`` grey or ``(H, W, 3)`` **RGB** (files
+on disk are read and written through OpenCV, which is BGR; the conversion
+happens here and nowhere else). Depth is float32 **metres** along the optical
+axis (z), ``(H, W)``, NaN where unknown. Disparity is in pixels, positive, left
+image minus right image column (Middlebury convention). Files and folders are
+created with the usual permissions (``0o666`` / ``0o777`` less the umask).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+__all__ = [
+    "commit_output",
+    "prepare_output",
+    "read_depth",
+    "read_disparity_png",
+    "read_image",
+    "write_image",
+]
+
+_IMAGE_SUFFIXES = (".png", ".tif", ".tiff")
+
+
+def _umask_mode(mode: int) -> int:
+    """``mode`` less the process's umask (what ``open`` / ``mkdir`` would give)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return mode & ~umask
+
+
+def _check_scale(value: float, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be finite and > 0, got {v}")
+    return v
+
+
+# --------------------------------------------------------------------------
+# Image and depth files
+# --------------------------------------------------------------------------
+
+
+def _check_readable(path: str | os.PathLike) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"No such file: {str(p)!r}; check the path")
+    if not p.is_file():
+        raise ValueError(f"Not a regular file: {str(p)!r}; give the path of an image file")
+    return p
+
+
+def _imread(path: str | os.PathLike) -> tuple[Path, np.ndarray]:
+    p = _check_readable(path)
+    # imdecode of the bytes instead of imread: works for any path encoding.
+    buf = np.fromfile(str(p), dtype=np.uint8)
+    arr = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
+    if arr is None:
+        raise ValueError(
+            f"Cannot read {str(p)!r} as an image (not a PNG/TIFF/JPEG OpenCV can "
+            "decode, or the file is damaged)"
+        )
+    return p, arr
+
+
+def read_image(path: str | os.PathLike) -> np.ndarray:
+    """Read an image file as float32 in [0, 1].
+
+    Parameters
+    ----------
+    path : str or path-like
+        8- or 16-bit PNG / TIFF / JPEG (float32 TIFF is taken as already in
+        [0, 1]).
+
+    Returns
+    -------
+    image : (H, W, 3) RGB or (H, W) grey float32 ndarray
+        Integer files are divided by their type's maximum (255 or 65535); an
+        alpha channel is dropped.
+
+    Raises
+    ------
+    FileNotFoundError
+        If `path` does not exist.
+    ValueError
+        If the file cannot be decoded or has an unsupported layout.
+    """
+    p, arr = _imread(path)
+    if arr.ndim == 3:
+        c = arr.shape[2]
+        if c == 1:
+            arr = arr[:, :, 0]
+        elif c == 2:  # grey + alpha
+            arr = arr[:, :, 0]
+        elif c == 3:
+            arr = cv2.cvtColor(arr, cv2.COLOR_BGR2RGB)
+        elif c == 4:
+            arr = cv2.cvtColor(arr, cv2.COLOR_BGRA2RGB)
+        else:
+            raise ValueError(
+                f"{str(p)!r}: expected 1, 3 or 4 channels, got {c}; save it as grey or RGB"
+            )
+    elif arr.ndim != 2:
+        raise ValueError(f"{str(p)!r}: expected a 2-D image, got shape {arr.shape}")
+    if arr.dtype == np.uint8:
+        return (arr.astype(np.float32) / 255.0).astype(np.float32)
+    if arr.dtype == np.uint16:
+        return (arr.astype(np.float32) / 65535.0).astype(np.float32)
+    if np.issubdtype(arr.dtype, np.floating):
+        out = arr.astype(np.float32)
+        if not np.all(np.isfinite(out)):
+            raise ValueError(f"{str(p)!r}: float image has NaN/inf pixels")
+        return out
+    raise ValueError(
+        f"{str(p)!r}: expected 8-bit, 16-bit or float pixels, got {arr.dtype}; "
+        "re-save it as 8- or 16-bit PNG"
+    )
+
+
+def read_depth(path: str | os.PathLike) -> np.ndarray:
+    """Read a depth map in metres.
+
+    Parameters
+    ----------
+    path : str or path-like
+        ``.npy`` holding a float (H, W) array in metres; a 16-bit PNG / TIFF in
+        **millimetres**; or a float TIFF in metres.
+
+    Returns
+    -------
+    depth : (H, W) float32 ndarray, metres
+        NaN where unknown: NaN/inf in the file, and 0 (the "unknown" code of
+        integer depth files) in every format.
+
+    Raises
+    ------
+    FileNotFoundError
+        If `path` does not exist.
+    ValueError
+        If the file is unreadable, not 2-D, 8-bit, or has negative depth.
+    """
+    p = _check_readable(path)
+    if p.suffix.lower() == ".npy":
+        try:
+            arr = np.load(p, allow_pickle=False)
+        except (ValueError, OSError) as err:
+            raise ValueError(f"Cannot read {str(p)!r} as a .npy array: {err}") from None
+        if not np.issubdtype(arr.dtype, np.floating):
+            raise ValueError(
+                f"{str(p)!r}: .npy depth must be float metres, got dtype {arr.dtype}; "
+                "save depth.astype(np.float32)"
+            )
+        depth = arr.astype(np.float64)
+    else:
+        _, arr = _imread(p)
+        if arr.ndim != 2:
+            raise ValueError(
+                f"{str(p)!r}: depth must be a single-channel (H, W) image, got shape {arr.shape}"
+            )
+        if arr.dtype == np.uint16:
+            depth = arr.astype(np.float64) / 1000.0
+        elif np.issubdtype(arr.dtype, np.floating):
+            depth = arr.astype(np.float64)
+        else:
+            raise ValueError(
+                f"{str(p)!r}: depth images must be 16-bit millimetres or float metres, "
+                f"got {arr.dtype}; 8 bits cannot hold depth"
+            )
+    if depth.ndim != 2:
+        raise ValueError(f"{str(p)!r}: depth must be 2-D (H, W), got shape {depth.shape}")
+    with np.errstate(invalid="ignore"):
+        if np.any(depth < 0):
+            raise ValueError(
+                f"{str(p)!r}: depth must be >= 0 metres (0 or NaN = unknown), got min "
+                f"{np.nanmin(depth):g}"
+            )
+    depth[~np.isfinite(depth) | (depth == 0)] = np.nan
+    return depth.astype(np.float32)
+
+
+def read_disparity_png(path: str | os.PathLike, *, scale: float = 1.0) -> np.ndarray:
+    """Read an integer disparity map (PNG), 0 meaning unknown.
+
+    Parameters
+    ----------
+    path : str or path-like
+        8- or 16-bit single-channel PNG.
+    scale : float, optional
+        Pixels of disparity per stored unit: ``disparity = value * scale``
+        (1.0 by default; ``1 / 256`` for KITTI-style files).
+
+    Returns
+    -------
+    disparity : (H, W) float32 ndarray, pixels
+        NaN where the stored value is 0.
+
+    Raises
+    ------
+    FileNotFoundError
+        If `path` does not exist.
+    ValueError
+        If `scale` is not a finite number > 0, or the file cannot be decoded,
+        has more than one channel or is not 8- or 16-bit.
+    """
+    s = _check_scale(scale, "scale")
+    p, arr = _imread(path)
+    if arr.ndim != 2:
+        raise ValueError(
+            f"{str(p)!r}: disparity must be a single-channel PNG, got shape {arr.shape}"
+        )
+    if arr.dtype not in (np.uint8, np.uint16):
+        raise ValueError(f"{str(p)!r}: disparity PNG must be 8- or 16-bit, got {arr.dtype}")
+    disp = arr.astype(np.float64) * s
+    disp[arr == 0] = np.nan
+    return disp.astype(np.float32)
+
+
+def write_image(path: str | os.PathLike, image: np.ndarray, bit_depth: int = 8) -> Path:
+    """Write a float image in [0, 1] as an 8- or 16-bit PNG or TIFF.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Ends in ``.png``, ``.tif`` or ``.tiff``; its folder must exist. The file
+        is written whole (temporary file, then rename) or not at all; an
+        existing file of that name is replaced. Its mode is ``0o666`` less the
+        umask.
+    image : (H, W) or (H, W, 3) RGB array_like
+        Values are clipped to [0, 1], then scaled and rounded.
+    bit_depth : {8, 16}
+        Bits per channel.
+
+    Returns
+    -------
+    path : pathlib.Path
+        The path written.
+
+    Raises
+    ------
+    ValueError
+        If the suffix or `bit_depth` is not supported, or `image` has another
+        shape or NaN/inf pixels.
+    FileNotFoundError
+        If the folder of `path` does not exist.
+    OSError
+        If OpenCV cannot encode the image.
+    """
+    p = Path(path)
+    suffix = p.suffix.lower()
+    if suffix not in _IMAGE_SUFFIXES:
+        raise ValueError(
+            f"write_image: {str(p)!r} must end in one of {_IMAGE_SUFFIXES}, got {suffix!r}"
+        )
+    if bit_depth not in (8, 16):
+        raise ValueError(f"write_image: bit_depth must be 8 or 16, got {bit_depth!r}")
+    if not p.parent.is_dir():
+        raise FileNotFoundError(
+            f"write_image: folder {str(p.parent)!r} does not exist; create it first"
+        )
+    img = np.asarray(image)
+    if img.ndim == 3 and img.shape[2] == 1:
+        img = img[:, :, 0]
+    if not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+        raise ValueError(
+            f"write_image: image must be (H, W) or (H, W, 3) RGB, got shape {img.shape}"
+        )
+    img = img.astype(np.float64)
+    if not np.all(np.isfinite(img)):
+        raise ValueError("write_image: image has NaN/inf pixels; replace them before writing")
+    maxval = 255 if bit_depth == 8 else 65535
+    dtype = np.uint8 if bit_depth == 8 else np.uint16
+    out = np.rint(np.clip(img, 0.0, 1.0) * maxval).astype(dtype)
+    if out.ndim == 3:
+        out = cv2.cvtColor(out, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(suffix, out)
+    if not ok:
+        raise OSError(f"write_image: OpenCV could not encode {str(p)!r}")
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(buf.tobytes())
+        os.chmod(tmp, _umask_mode(0o666))  # mkstemp makes 0600; give the usual mode
+        os.replace(tmp, p)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return p
+
+
+# --------------------------------------------------------------------------
+# Output folders
+# --------------------------------------------------------------------------
+
+
+def prepare_output(path: str | os.PathLike) -> Path:
+    """A hidden temporary folder beside ``path`` to write into.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The folder the output will have once :func:`commit_output` moves it
+        into place. It must not exist, or be an empty folder; its parent
+        folder must exist.
+
+    Returns
+    -------
+    tmp : pathlib.Path
+        A new empty folder ``.<name>.XXXXXXXX`` in the parent of `path`, mode
+        ``0o777`` less the umask.
+
+    Raises
+    ------
+    FileExistsError
+        If `path` exists and is not an empty folder: nothing the user has is
+        ever overwritten.
+    FileNotFoundError
+        If the parent folder of `path` does not exist.
+    """
+    path = Path(path)
+    if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        raise FileExistsError(f"{path} already exists and is not empty; choose another -o DIR")
+    parent = path.resolve().parent
+    if not parent.is_dir():
+        raise FileNotFoundError(f"{parent}: the folder for the output does not exist")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=parent))
+    tmp.chmod(_umask_mode(0o777))
+    return tmp
+
+
+def commit_output(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
+    """Move a finished temporary folder into place (results appear whole or not at all).
+
+    Parameters
+    ----------
+    tmp : str or path-like
+        The folder :func:`prepare_output` gave, with everything written.
+    path : str or path-like
+        Its final name: absent, or an empty folder (replaced).
+
+    Notes
+    -----
+    Every file under `tmp` gets mode ``0o666`` and every folder ``0o777``,
+    less the umask, before the rename.
+    """
+    tmp, path = Path(tmp), Path(path)
+    for f in tmp.rglob("*"):
+        f.chmod(_umask_mode(0o777 if f.is_dir() else 0o666))
+    if path.exists():
+        path.rmdir()  # empty (checked before)
+    os.replace(tmp, path)

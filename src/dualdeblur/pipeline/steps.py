@@ -1,0 +1,349 @@
+"""The steps of one DL-BMD alternation, each a function of (state, settings).
+
+In the paper's order (thesis §5.4): depth, COR, MDF, latent image. Every step
+reads and updates a :class:`~dualdeblur.pipeline.state.State` in place and
+returns nothing; the parameterised ones (:class:`CorStep`, :class:`MdfStep`)
+are small frozen callables, so that an ablation is another object, not a flag
+read inside a step. The MDF step's DL prior is a strategy of its own: a
+function ``(rig, scale_index, settings) -> alpha`` (:func:`window_prior`,
+:func:`plain_prior`, :func:`no_prior`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..blur import LensBlur, WarpAdjoint
+from ..camera import LENSES, Rig, exposure_overlap
+from ..colour import grey
+from ..geometry import lens_cor, pan_tilt_jacobian
+from ..poses import PoseGrid, carry_support, merge_poses, splat_to_grid
+from ..solve.cor import estimate_cor, median_depth
+from ..solve.depth import estimate_depth
+from ..solve.latent import tv_deblur
+from ..solve.mdf import estimate_mdf, prior_weight
+from ..solve.register import align_translation
+from .settings import Settings
+from .state import State
+
+__all__ = [
+    "MDF_BORDER",
+    "CorStep",
+    "MdfStep",
+    "Prior",
+    "carry",
+    "centre_mdfs",
+    "depth_step",
+    "latent_step",
+    "no_prior",
+    "plain_prior",
+    "register_to_input",
+    "resplat",
+    "window_prior",
+]
+
+#: Pixels at each image border the MDF step ignores (replicated-border mismatch).
+MDF_BORDER = 4
+
+Prior = Callable[[Rig, int, Settings], float]
+
+
+# ----------------------------------------------------------------------- priors
+def window_prior(rig: Rig, scale_index: int, settings: Settings) -> float:
+    """The DL prior weighted by the exposure windows (ours, the default).
+
+    ``alpha_base^((9 - i) / 2)`` (S2f) times ``exposure_overlap(rig) **
+    prior_overlap_power``: equal windows give the paper's weight, windows that
+    overlap less a weaker prior (equal MDFs are not the truth then).
+    """
+    alpha = plain_prior(rig, scale_index, settings)
+    return alpha * exposure_overlap(rig) ** settings.prior_overlap_power
+
+
+def plain_prior(rig: Rig, scale_index: int, settings: Settings) -> float:
+    """The paper's DL prior ``alpha ||w_n - w_w||^2``, ``alpha = alpha_base^((9-i)/2)`` (S2f)."""
+    return prior_weight(scale_index, settings.alpha_base)
+
+
+def no_prior(rig: Rig, scale_index: int, settings: Settings) -> float:
+    """No DL prior: each lens's MDF on its own (the Fig. S3 ablation)."""
+    return 0.0
+
+
+# ----------------------------------------------------------------------- operators
+def lens_operator(
+    state: State, k: str, poses, mdf, *, cache: bool, active: bool = False, pool=None
+) -> LensBlur:
+    """The blur of lens ``k`` at the state's scale, depth and COR.
+
+    ``active``: only the poses of non-zero weight.
+    """
+    if active:
+        keep = np.asarray(mdf) > 0
+        poses, mdf = poses[keep], np.asarray(mdf)[keep]
+    return LensBlur.from_rig(state.rig, k, state.depth[k], poses, mdf, cache_maps=cache, pool=pool)
+
+
+# ----------------------------------------------------------------------- steps
+def depth_step(state: State, settings: Settings) -> None:
+    """Depth of both lenses from the current latent images (thesis §5.4, step 1).
+
+    Sets ``state.depth``, ``state.depth_wide_measured`` and
+    ``state.depth_misregistration_px``
+    (:func:`dualdeblur.solve.depth.estimate_depth`).
+    """
+    est = estimate_depth(
+        grey(state.latent["narrow"]),
+        grey(state.latent["wide"]),
+        state.rig,
+        depth_bounds=settings.depth_bounds,
+    )
+    state.depth = {"narrow": est.narrow, "wide": est.wide}
+    state.depth_wide_measured = est.wide_measured
+    # in pixels of the full-size narrow view
+    state.depth_misregistration_px = est.cross_baseline_px / state.scale
+
+
+@dataclass(frozen=True)
+class CorStep:
+    """The paper's COR step (Eq. 7, thesis 5.17) from scale ``from_scale`` on.
+
+    Least squares between the gradients of the blurred images and of the
+    reblurred estimates, both lenses (:func:`dualdeblur.solve.cor.estimate_cor`);
+    updates ``state.rig``'s COR.
+
+    Attributes
+    ----------
+    max_pixels : int
+        Pixel budget of the step (the images are downscaled to fit).
+    max_nfev : int
+        Residual evaluations per call (``least_squares``' ``max_nfev``).
+    from_scale : int
+        The step runs at scales ``i <= from_scale`` (1 = full size): at the
+        coarsest scales the latent images are too poor to constrain the COR.
+    """
+
+    max_pixels: int = 60000
+    max_nfev: int = 10
+    from_scale: int = 3
+
+    def __call__(self, state: State, settings: Settings) -> None:
+        if state.scale_index > self.from_scale:
+            return
+        cor, info = estimate_cor(
+            state.rig,
+            {k: grey(state.latent[k]) for k in LENSES},
+            state.blurred_grey,
+            state.depth,
+            state.grid.poses,
+            state.mdf,
+            state.rig.cor,
+            max_pixels=self.max_pixels,
+            max_nfev=self.max_nfev,
+        )
+        state.rig = state.rig.with_cor(cor)
+        state.info["cor"] = info
+
+
+@dataclass(frozen=True)
+class MdfStep:
+    """The MDF step (Eq. S11, thesis 5.18-5.19): narrow, then wide, each with the other as prior.
+
+    Each lens's MDF is fitted on image gradients
+    (:func:`dualdeblur.solve.mdf.estimate_mdf`) with the other lens's MDF as
+    the DL prior of weight ``prior(rig, scale_index, settings)``; then the
+    tail below ``support_threshold * max`` is dropped, the grid shrinks to the
+    dilated support of both MDFs (:func:`carry`) and both MDFs are centred on
+    the identity pose (:func:`centre_mdfs`).
+
+    Attributes
+    ----------
+    prior : callable(rig, scale_index, settings) -> float
+        The DL prior's weight (:func:`window_prior` by default).
+    """
+
+    prior: Prior = window_prior
+
+    def __call__(self, state: State, settings: Settings) -> None:
+        grid = state.grid
+        alpha = self.prior(state.rig, state.scale_index, settings)
+        mdfs = {}
+        for k, other in (("narrow", "wide"), ("wide", "narrow")):
+            op = lens_operator(state, k, grid.poses, state.mdf[k], cache=False)
+            mdfs[k], state.info[f"mdf_{k}"] = estimate_mdf(
+                op,
+                grey(state.latent[k]),
+                state.blurred_grey[k],
+                keep_gradients=settings.keep_gradients,
+                prior=mdfs.get(other, state.mdf[other]),
+                alpha=alpha,
+                x0=state.mdf[k],
+                tikhonov=settings.mdf_tikhonov,
+                threshold=settings.mdf_threshold,
+                max_pixels=settings.mdf_max_pixels,
+                border=MDF_BORDER,
+                rng=settings.seed,
+            )
+        for k in LENSES:
+            # drop the long tail of tiny weights (as kernel estimators do), keep the mass 1
+            w = mdfs[k]
+            w = np.where(w >= settings.support_threshold * w.max(), w, 0.0)
+            state.mdf[k] = w / w.sum()
+        new_grid = carry(grid, state.mdf, grid.step, state.bounds, settings)
+        for k in LENSES:
+            state.mdf[k] = resplat(grid, state.mdf[k], new_grid)
+        state.grid = new_grid
+        state.info["centre_shift"] = centre_mdfs(state)
+
+
+def latent_step(state: State, settings: Settings) -> None:
+    """TV-regularised non-blind deblurring of each lens (thesis §5.4, step 4).
+
+    Grey or RGB as ``state.rgb`` says; ADMM (:func:`dualdeblur.solve.latent.tv_deblur`)
+    with the fast approximate adjoint (:class:`dualdeblur.blur.WarpAdjoint`)
+    and the MDF's poses merged in cells of ``latent_pose_merge`` lattice steps.
+    """
+    for k in LENSES:
+        blurred = state.blurred[k] if state.rgb else state.blurred_grey[k]
+        x0 = state.latent[k]
+        if state.rgb and x0.ndim == 2:
+            x0 = rgb_start(x0, state.blurred[k])
+        elif not state.rgb and x0.ndim == 3:
+            x0 = grey(x0)
+        poses, mdf = state.grid.poses, state.mdf[k]
+        if settings.latent_pose_merge > 1:
+            poses, mdf = merge_poses(poses, mdf, settings.latent_pose_merge * state.grid.step)
+        # the maps of one scale's operators recycle the same memory (MapPool)
+        lens_op = lens_operator(state, k, poses, mdf, cache=True, active=True, pool=state.pool)
+        weight = settings.tv_weight if state.rgb else settings.tv_weight_intermediate
+        state.latent[k] = np.clip(
+            tv_deblur(
+                WarpAdjoint(lens_op),
+                blurred,
+                tv_weight=weight,
+                x0=x0,
+                max_iter=settings.latent_max_iter,
+                cg_iter=settings.latent_cg_iter,
+            ),
+            0,
+            1,
+        ).astype(np.float32)
+        lens_op.release()
+
+
+# ----------------------------------------------------------------------- the global pose
+def _warp_views(state: State, pose, interpolation: int) -> None:
+    """Warp both latent images (``interpolation``) and depth maps (nearest) by one pose."""
+    for k in LENSES:
+        op = lens_operator(state, k, np.asarray(pose, np.float64)[None, :], np.ones(1), cache=True)
+        img = np.ascontiguousarray(state.latent[k], np.float32)
+        state.latent[k] = np.clip(op.warp(img, 0, interpolation), 0, 1).reshape(img.shape)
+        depth = op.warp(state.depth[k], 0, cv2.INTER_NEAREST)
+        if k == "wide":
+            mask = state.depth_wide_measured.astype(np.float32)
+            state.depth_wide_measured = op.warp(mask, 0, cv2.INTER_NEAREST) > 0.5
+        state.depth[k] = depth
+        op.release()
+
+
+def centre_mdfs(state: State) -> np.ndarray:
+    """Fix the global-pose ambiguity: move the MDFs' mean pose to the identity.
+
+    ``B = sum_p w_p W_p L`` is unchanged (to first order in the rotation) when
+    the poses become ``p - c`` and the latent image ``W_c L``. ``c`` is the
+    lattice point nearest the mean pose of both MDFs (their average, so the
+    two lenses keep their relative pose), so the MDF weights move without
+    resampling. The latent images and depth maps are warped by ``c``
+    (bilinear and nearest), the grid's lattice indices shifted. Nothing moves
+    if the shifted grid would leave the scale's pose bounds.
+
+    Returns
+    -------
+    (3,) int ndarray
+        The lattice shift applied (zeros if none).
+    """
+    grid = state.grid
+    mean = sum(state.mdf[k] @ grid.indices for k in LENSES) / len(LENSES)
+    shift = np.rint(mean).astype(np.int64)
+    inside = np.all(
+        np.abs(grid.indices - shift) <= np.abs(state.bounds.indices).max(axis=0), axis=1
+    )
+    if not shift.any() or not inside.all():
+        return np.zeros(3, np.int64)
+    _warp_views(state, shift * grid.step, cv2.INTER_LINEAR)
+    state.grid = PoseGrid(grid.step, grid.indices - shift)
+    return shift
+
+
+def register_to_input(state: State) -> np.ndarray:
+    """Translate the latent images onto their blurred inputs by one common pose.
+
+    For each lens the sub-pixel translation ``d_k`` (pixels) that best
+    registers the latent image to the blurred one is the phase-correlation
+    peak (:func:`dualdeblur.solve.register.align_translation`); the pan/tilt
+    ``c`` solves ``J_k c = d_k`` for both lenses in the least-squares sense
+    (``J_k`` the centre pixel's motion per radian at the lens's median depth,
+    :func:`dualdeblur.geometry.pan_tilt_jacobian`). The latent images
+    (bicubic) and depth maps (nearest) are warped by ``c``; the caller moves
+    the poses by ``-c``, so that ``sum_p w_p W_p L`` is unchanged to first
+    order. A lens whose peak is not trusted asks for no shift.
+
+    Returns
+    -------
+    (3,) float ndarray
+        The pose ``c`` (radians; roll 0).
+    """
+    rows, rhs = [], []
+    for k in LENSES:
+        _, shift = align_translation(grey(state.latent[k]), state.blurred_grey[k])
+        cor = lens_cor(state.rig.cor, state.rig.lens_baseline(k))
+        rows.append(
+            pan_tilt_jacobian(state.rig.lens(k), depth=median_depth(state.depth[k]), cor=cor)
+        )
+        rhs.append(shift[::-1])  # (row, col) -> (x, y)
+    c2, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
+    c = np.array([c2[0], c2[1], 0.0])
+    if c.any():
+        _warp_views(state, c, cv2.INTER_CUBIC)
+    return c
+
+
+# ----------------------------------------------------------------------- the pose grid
+def carry(grid: PoseGrid, mdfs, step, bounds, settings: Settings) -> PoseGrid:
+    """The dilated support of both MDFs on the lattice ``step``, at most ``max_poses`` poses.
+
+    Over the cap the support threshold is raised (x1.5 at a time) until the
+    grid fits: the weakest poses go first.
+    """
+    w_sum = mdfs["narrow"] + mdfs["wide"]
+    threshold = settings.support_threshold
+    while True:
+        new_grid, _ = carry_support(
+            grid,
+            w_sum,
+            step,
+            threshold=threshold,
+            dilation=settings.support_dilation,
+            bounds=bounds,
+        )
+        if settings.max_poses is None or len(new_grid) <= settings.max_poses or threshold >= 0.99:
+            return new_grid
+        threshold = min(0.99, threshold * 1.5)  # < 1: the heaviest pose always stays
+
+
+def resplat(grid: PoseGrid, w, new_grid: PoseGrid) -> np.ndarray:
+    """An MDF on ``grid`` moved onto ``new_grid`` (bilinear splat, mass 1)."""
+    w = np.asarray(w, np.float64)
+    act = w > 0
+    out = splat_to_grid(grid.poses[act], w[act], new_grid)
+    s = out.sum()
+    return out / s if s > 0 else new_grid.delta()
+
+
+def rgb_start(grey_latent, blurred_rgb) -> np.ndarray:
+    """An RGB start from a grey latent image: the blurred image's chroma added."""
+    return np.clip(blurred_rgb - grey(blurred_rgb)[..., None] + grey_latent[..., None], 0, 1)
