@@ -22,6 +22,7 @@ from dualdeblur.baselines.l0 import (
     tv_l1_deconvolve,
     wrap_boundary,
 )
+from dualdeblur.baselines.l0.primitives import fast_shape, pad_periodic
 from dualdeblur.colour import grey
 from dualdeblur.metrics import psnr
 
@@ -219,6 +220,17 @@ def test_wrap_boundary_is_smooth_and_periodic(rng):
     np.testing.assert_allclose(rgb[..., 1], 1 - out)
 
 
+def test_pad_periodic_is_the_wrapped_image_and_its_spectrum(rng):
+    img = rng.random((48, 64))
+    y, y_f = pad_periodic(img, 7)
+    assert y.shape == fast_shape(img.shape, 7) + (1,)
+    np.testing.assert_array_equal(y[..., 0], wrap_boundary(img, y.shape[:2]))
+    np.testing.assert_array_equal(y_f, np.fft.rfft2(y, axes=(0, 1)))
+    rgb, _ = pad_periodic(np.stack([img, 1 - img, img], -1), 7)
+    assert rgb.shape == y.shape[:2] + (3,)
+    np.testing.assert_allclose(rgb[..., 1], 1 - y[..., 0])
+
+
 def test_center_kernel_moves_centroid_to_centre():
     k = np.zeros((7, 7))
     k[0, 5] = 2.0
@@ -333,3 +345,5 @@ def test_step_errors(image):
         kernel_similarity(np.zeros((3, 3)), np.ones((3, 3)))
     with pytest.raises(ValueError, match="weight_ring must be finite and >= 0"):
         final_deconvolve(image, np.ones((3, 3)) / 9, weight_ring=-1)
+    with pytest.raises(ValueError, match="lambda_tv must be a number, got 'big'"):
+        tv_l1_deconvolve(image, np.ones((3, 3)) / 9, lambda_tv="big")

@@ -19,13 +19,23 @@ from dualdeblur.bench import (
     run_methods,
     score,
 )
-from dualdeblur.bench.harness import describe_steps, l0_kernel_size, pose_aligned_psnr
+from dualdeblur.bench.harness import (
+    check_methods,
+    describe_steps,
+    l0_kernel_size,
+    pose_aligned_psnr,
+)
 from dualdeblur.bench.spec import (
+    DEFAULT_SIZE,
     GRID_MARGIN,
     Experiment,
     blur_for_size,
+    check_names,
     check_seed,
+    check_seeds,
     check_size,
+    default_size,
+    figure_outputs,
     floats,
 )
 from dualdeblur.data import load_scene
@@ -82,6 +92,33 @@ def test_bad_spec_arguments():
         Experiment.of(None, "tele", 0, None, True)
     with pytest.raises(ValueError, match="unknown scene 'moon'"):
         Experiment.of(("moon",), "narrow-wide", 0, None, True)
+
+
+def test_check_names_takes_one_or_many_known_names():
+    assert check_names("b", ("a", "b"), "letter") == ("b",)
+    assert check_names(["b", "a"], ("a", "b"), "letter") == ("b", "a")
+    with pytest.raises(ValueError, match=r"no letter given; choose from a, b"):
+        check_names([], ("a", "b"), "letter")
+    with pytest.raises(ValueError, match=r"unknown letter 'c'; expected one of a, b"):
+        check_names(["a", "c"], ("a", "b"), "letter")
+    assert check_methods("oracle") == ("oracle",)
+    with pytest.raises(ValueError, match="unknown method 'xu'; expected one of blurred, oracle"):
+        check_methods(["dl-bmd", "xu"])
+
+
+def test_seeds_sizes_and_figure_outputs(tmp_path):
+    assert check_seeds(3) == (3,) and check_seeds([0, np.int64(2)]) == (0, 2)
+    with pytest.raises(ValueError, match="seeds must be non-negative integers, got True"):
+        check_seeds([0, True])
+    assert default_size(None, quick=True) == QUICK_SIZE
+    assert default_size(None, quick=False) == DEFAULT_SIZE
+    assert default_size([100, 90], quick=True) == (100, 90)
+    out = figure_outputs(tmp_path / "f", "depth_noise", [(1, 2)])
+    assert out == {
+        "csv": tmp_path / "f" / "depth_noise.csv",
+        "figure": tmp_path / "f" / "depth_noise.png",
+        "rows": [(1, 2)],
+    }
 
 
 def test_experiment_defaults_and_capture():

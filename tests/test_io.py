@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 
 from dualdeblur.io import (
+    atomic_file,
+    check_positive_number,
     commit_output,
     prepare_output,
     read_depth,
@@ -183,6 +185,42 @@ def test_read_disparity_png_bad_scale_type(tmp_path):
     cv2.imwrite(str(tmp_path / "d.png"), np.ones((4, 4), np.uint8))
     with pytest.raises(ValueError, match="scale must be a number, got 'half'"):
         read_disparity_png(tmp_path / "d.png", scale="half")
+
+
+def test_check_positive_number():
+    assert check_positive_number("2.5", "scale") == 2.5
+    assert check_positive_number(0, "weight", allow_zero=True) == 0.0
+    with pytest.raises(ValueError, match=r"weight must be finite and > 0, got 0.0"):
+        check_positive_number(0, "weight")
+    with pytest.raises(ValueError, match=r"weight must be finite and >= 0, got -1.0"):
+        check_positive_number(-1, "weight", allow_zero=True)
+    with pytest.raises(ValueError, match=r"weight must be finite and > 0, got inf"):
+        check_positive_number(np.inf, "weight")
+    with pytest.raises(ValueError, match=r"weight must be a number, got None"):
+        check_positive_number(None, "weight")
+
+
+def test_atomic_file_appears_whole_with_the_umask_mode(tmp_path, umask_027):
+    target = tmp_path / "a.bin"
+    target.write_bytes(b"old")
+    with atomic_file(target, suffix=".bin") as tmp:
+        assert tmp.parent == tmp_path and tmp.name.startswith(".a.bin.")
+        assert tmp.suffix == ".bin" and tmp.read_bytes() == b""
+        tmp.write_bytes(b"new")
+        assert target.read_bytes() == b"old"  # replaced only once the block ends
+    assert target.read_bytes() == b"new" and _mode(target) == 0o640
+    assert [p.name for p in tmp_path.iterdir()] == ["a.bin"]
+
+
+def test_atomic_file_leaves_the_target_on_an_error(tmp_path):
+    target = tmp_path / "a.bin"
+    target.write_bytes(b"old")
+    with pytest.raises(RuntimeError, match="disk full"):
+        with atomic_file(target) as tmp:
+            tmp.write_bytes(b"half")
+            raise RuntimeError("disk full")
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["a.bin"]
 
 
 # --------------------------------------------------------------------------

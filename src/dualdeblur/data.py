@@ -24,6 +24,8 @@ import numpy as np
 from scipy import ndimage
 from skimage import data as skdata
 
+from .io import check_positive_number
+
 __all__ = [
     "DEFAULT_DEPTH_RANGE",
     "MOTORCYCLE_CALIBRATION",
@@ -144,16 +146,6 @@ def _check_range(near: float, far: float, what: str = "depth range") -> tuple[fl
     return near_f, far_f
 
 
-def _check_positive_scalar(value: float, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {v}")
-    return v
-
-
 def _as_depth_array(depth: np.ndarray, name: str = "depth") -> np.ndarray:
     arr = np.asarray(depth)
     if arr.ndim != 2:
@@ -187,8 +179,8 @@ def depth_from_disparity(
         disparity is unknown or where ``disparity + doffs_px <= 0``.
     """
     d = _as_depth_array(disparity, "disparity")
-    f = _check_positive_scalar(focal_px, "focal_px")
-    b = _check_positive_scalar(baseline_m, "baseline_m")
+    f = check_positive_number(focal_px, "focal_px")
+    b = check_positive_number(baseline_m, "baseline_m")
     try:
         doffs = float(doffs_px)
     except (TypeError, ValueError):
@@ -400,6 +392,26 @@ def _paste(canvas: np.ndarray, layer: np.ndarray, mask: np.ndarray, top: int, le
     canvas[mask] = full[mask]
 
 
+def _paste_card(canvas, picture, top: int, left: int, height: int, width: int, radius: float):
+    """Put ``picture``, fitted to ``height x width``, on a rounded card at ``top, left``.
+
+    Returns the card's (H, W) bool mask.
+    """
+    card = _rounded_rect_mask(*canvas.shape[:2], top, left, height, width, radius=radius)
+    _paste(canvas, _fit(picture, height, width), card, top, left)
+    return card
+
+
+def _paste_disc(canvas, picture, cy: int, cx: int, r: int):
+    """Put ``picture``, fitted to the disc's ``2 r + 1`` box, in a disc about ``(cx, cy)``.
+
+    Returns the disc's (H, W) bool mask.
+    """
+    disc = _disc_mask(*canvas.shape[:2], cy, cx, r)
+    _paste(canvas, _fit(picture, 2 * r + 1, 2 * r + 1), disc, cy - r, cx - r)
+    return disc
+
+
 def _motorcycle() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     left, _right, disp = skdata.stereo_motorcycle()
     cal = MOTORCYCLE_CALIBRATION
@@ -415,14 +427,12 @@ def _layers_coffee() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     depth = _plane_depth(h, w, 2.4, 1.8, axis=1)
     # Mid: the cat on a rounded card at 0.9 m.
     top, left, ch, cw = 50, 70, 250, 350
-    card = _rounded_rect_mask(h, w, top, left, ch, cw, radius=30)
-    _paste(image, _fit(_to_float(skdata.chelsea()), ch, cw), card, top, left)
+    card = _paste_card(image, _to_float(skdata.chelsea()), top, left, ch, cw, radius=30)
     depth[card] = 0.9
     # Near: the espresso cup and saucer in a disc at 0.45 m.
     cy, cx, r = 320, 520, 150
     cup = _to_float(skdata.coffee())[10:390, 40:420]  # cup and saucer, square crop
-    disc = _disc_mask(h, w, cy, cx, r)
-    _paste(image, _fit(cup, 2 * r + 1, 2 * r + 1), disc, cy - r, cx - r)
+    disc = _paste_disc(image, cup, cy, cx, r)
     depth[disc] = 0.45
     return image, depth, np.ones((h, w), dtype=bool)
 
@@ -436,16 +446,14 @@ def _layers_astronaut() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     # Mid: the astronaut on a rounded card turned about the vertical axis,
     # 1.0 m at its left edge to 1.3 m at its right edge.
     top, left, ch, cw = 70, 330, 360, 330
-    card = _rounded_rect_mask(h, w, top, left, ch, cw, radius=40)
-    _paste(image, _fit(_to_float(skdata.astronaut()), ch, cw), card, top, left)
+    card = _paste_card(image, _to_float(skdata.astronaut()), top, left, ch, cw, radius=40)
     card_depth = np.zeros((h, w))
     card_depth[:, left : left + cw] = _plane_depth(h, cw, 1.0, 1.3, axis=1)
     depth[card] = card_depth[card]
     # Near: the cat's face in a disc at 0.5 m.
     cy, cx, r = 330, 190, 130
     face = _to_float(skdata.chelsea())[20:290, 110:380]
-    disc = _disc_mask(h, w, cy, cx, r)
-    _paste(image, _fit(face, 2 * r + 1, 2 * r + 1), disc, cy - r, cx - r)
+    disc = _paste_disc(image, face, cy, cx, r)
     depth[disc] = 0.5
     return image, depth, np.ones((h, w), dtype=bool)
 

@@ -18,14 +18,20 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 __all__ = [
+    "atomic_file",
+    "check_positive_number",
     "commit_output",
+    "output_folder",
     "prepare_output",
     "read_depth",
     "read_disparity_png",
@@ -43,14 +49,66 @@ def _umask_mode(mode: int) -> int:
     return mode & ~umask
 
 
-def _check_scale(value: float, name: str) -> float:
+def check_positive_number(value, name: str, *, allow_zero: bool = False) -> float:
+    """``value`` as a float that is finite and > 0 (>= 0 with ``allow_zero``).
+
+    Parameters
+    ----------
+    value : float or anything ``float()`` takes
+    name : str
+        Named in the error message.
+    allow_zero : bool
+        Accept 0.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        Not a number, not finite, or below the bound (the message names ``name`` and the
+        bound).
+    """
     try:
         v = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be finite and > 0, got {v}")
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise ValueError(f"{name} must be finite and {'>= 0' if allow_zero else '> 0'}, got {v}")
     return v
+
+
+@contextmanager
+def atomic_file(path: str | os.PathLike, *, suffix: str = ".tmp") -> Iterator[Path]:
+    """Yield a temporary file beside ``path`` to write; on success it becomes ``path``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file to write; its folder must exist. An existing file of that name is
+        replaced, whole, once the ``with`` block ends without an error.
+    suffix : str
+        Ending of the temporary file's name (writers that pick the format by the
+        ending, such as matplotlib's ``savefig``, want the target's).
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary file (``.<name>.XXXXXXXX<suffix>``, empty) in the folder of ``path``.
+        Once written it gets mode ``0o666`` less the umask and is renamed to ``path``; on an
+        error it is removed and ``path`` is left as it was.
+    """
+    p = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, _umask_mode(0o666))  # mkstemp makes 0600; give the usual mode
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 # --------------------------------------------------------------------------
@@ -219,7 +277,7 @@ def read_disparity_png(path: str | os.PathLike, *, scale: float = 1.0) -> np.nda
         If `scale` is not a finite number > 0, or the file cannot be decoded,
         has more than one channel or is not 8- or 16-bit.
     """
-    s = _check_scale(scale, "scale")
+    s = check_positive_number(scale, "scale")
     p, arr = _imread(path)
     if arr.ndim != 2:
         raise ValueError(
@@ -292,16 +350,8 @@ def write_image(path: str | os.PathLike, image: np.ndarray, bit_depth: int = 8) 
     ok, buf = cv2.imencode(suffix, out)
     if not ok:
         raise OSError(f"write_image: OpenCV could not encode {str(p)!r}")
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(buf.tobytes())
-        os.chmod(tmp, _umask_mode(0o666))  # mkstemp makes 0600; give the usual mode
-        os.replace(tmp, p)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(p) as tmp:
+        tmp.write_bytes(buf.tobytes())
     return p
 
 
@@ -366,3 +416,36 @@ def commit_output(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
     if path.exists():
         path.rmdir()  # empty (checked before)
     os.replace(tmp, path)
+
+
+@contextmanager
+def output_folder(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary folder beside ``path`` to write into; on success it becomes ``path``.
+
+    :func:`prepare_output` then, once the ``with`` block ends without an error,
+    :func:`commit_output`; on an error (or Ctrl-C) the temporary folder is removed and
+    nothing appears at ``path``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The folder to create: it must not exist, or be an empty folder (checked before the
+        block runs); its parent folder must exist.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary folder.
+
+    Raises
+    ------
+    FileExistsError, FileNotFoundError
+        As :func:`prepare_output`.
+    """
+    tmp = prepare_output(path)
+    try:
+        yield tmp
+        commit_output(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -1,14 +1,12 @@
 """Figures: the PSF field of a capture (Fig. S1(b)), a result's report, depth previews.
 
-The ``plot_*`` functions select matplotlib's Agg backend (no display needed)
-and save through :func:`save_figure`: whole or not at all, never over an
-existing file.
+The ``plot_*`` functions draw with :func:`pyplot` (matplotlib's Agg backend, no display
+needed) and save through :func:`finish_figure` (:func:`save_figure`): whole or not at all,
+never over an existing file.
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
@@ -19,39 +17,72 @@ import numpy as np
 from .blur import LensBlur
 from .camera import LENSES
 from .geometry import map_pixels
+from .io import atomic_file
 
 __all__ = [
     "depth_preview",
     "depth_psf_difference",
+    "finish_figure",
     "mdf_image",
     "plot_psf_field",
     "plot_result",
     "psf_field",
+    "pyplot",
     "save_figure",
 ]
 
 
+def pyplot():
+    """matplotlib's pyplot on the Agg backend (no display needed)."""
+    matplotlib.use("Agg")
+    return plt
+
+
 def save_figure(fig, path, *, dpi: int = 110) -> Path:
-    """Save a matplotlib figure atomically; never overwrites an existing file."""
+    """Save a matplotlib figure atomically; never overwrites an existing file.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or Path
+        The file to create (its ending picks the format); its folder must exist.
+    dpi : int
+        Dots per inch.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    FileExistsError
+        ``path`` exists.
+    FileNotFoundError
+        Its folder does not exist.
+    """
     path = Path(path)
     if path.exists():
         raise FileExistsError(f"{path} already exists; choose another output file")
     if not path.parent.resolve().is_dir():
         raise FileNotFoundError(f"{path.parent}: the folder for the output does not exist")
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=path.suffix or ".png", dir=path.parent.resolve()
-    )
-    os.close(fd)
-    try:
+    with atomic_file(path, suffix=path.suffix or ".png") as tmp:
         fig.savefig(tmp, dpi=dpi)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
+
+
+def finish_figure(fig, path) -> Path:
+    """Lay out ``fig`` (``tight_layout``), save it as :func:`save_figure` does and close it.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    fig.tight_layout()
+    out = save_figure(fig, path)
+    plt.close(fig)
+    return out
 
 
 def depth_preview(depth, *, near=None, far=None) -> np.ndarray:
@@ -176,9 +207,8 @@ def plot_psf_field(ops: dict, images: dict, depths: dict, path, *, grid=(6, 4), 
     differences : {name: dict}
         :func:`depth_psf_difference` at the centre pixel, nearest vs farthest depth.
     """
-    matplotlib.use("Agg")
     names = list(ops)
-    fig, axes = plt.subplots(
+    fig, axes = pyplot().subplots(
         len(names),
         4,
         figsize=(19, 4.2 * len(names)),
@@ -248,10 +278,7 @@ def plot_psf_field(ops: dict, images: dict, depths: dict, path, *, grid=(6, 4), 
         ax.axis("off")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
-    out = save_figure(fig, path)
-    plt.close(fig)
-    return out, diffs
+    return finish_figure(fig, path), diffs
 
 
 def mdf_image(poses, mdf, step=None):
@@ -299,8 +326,7 @@ def plot_result(blurred: dict, result, path):
     result : dualdeblur.pipeline.Result
     path : output PNG (not overwritten)
     """
-    matplotlib.use("Agg")
-    fig, axes = plt.subplots(2, 4, figsize=(18, 8.5))
+    fig, axes = pyplot().subplots(2, 4, figsize=(18, 8.5))
     for row, k in enumerate(LENSES):
         b = blurred[k]
         d = getattr(result, k)
@@ -320,7 +346,4 @@ def plot_result(blurred: dict, result, path):
     cor = np.round(result.cor, 3).tolist()
     t = result.timings.get("total", float("nan"))
     fig.suptitle(f"dualdeblur: COR {cor} m, {t:.1f} s")
-    fig.tight_layout()
-    out = save_figure(fig, path)
-    plt.close(fig)
-    return out
+    return finish_figure(fig, path)

@@ -16,14 +16,13 @@ Layout::
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
 
 from ._version import __version__
 from .camera import LENSES
-from .io import commit_output, prepare_output, read_image, write_image
+from .io import output_folder, read_image, write_image
 from .pipeline import Result, settings_dict
 from .report import depth_preview, plot_result
 
@@ -42,8 +41,7 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
     meta : dict, optional, extra entries for ``result.json`` (inputs, …)
     """
     path = Path(path)
-    tmp = prepare_output(path)
-    try:
+    with output_folder(path) as tmp:
         for k in LENSES:
             write_image(tmp / f"{k}.png", getattr(result, k), bit_depth=bit_depth)
             z = getattr(result, f"depth_{k}").astype(np.float32)
@@ -67,10 +65,6 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
         (tmp / "result.json").write_text(json.dumps(doc, indent=2, default=_json) + "\n")
         if blurred is not None:
             plot_result(blurred, result, tmp / "report.png")
-        commit_output(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return path
 
 

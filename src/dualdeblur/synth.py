@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,7 +40,7 @@ from ._version import __version__
 from .blur import LensBlur
 from .camera import LENSES, Lens, Rig, read_rig, write_rig
 from .geometry import splat_depth
-from .io import commit_output, prepare_output, read_image, write_image
+from .io import output_folder, read_image, write_image
 from .metrics import psnr
 from .poses import pose_grid
 from .trajectory import Trajectory, mdf_from_trajectory, scale_to_blur, shake_trajectory
@@ -474,8 +473,7 @@ def write_capture(capture: Capture, path, *, bit_depth: int = 8) -> Path:
           truth.json              COR, windows, settings, PSNR of the blurred views
     """
     path = Path(path)
-    tmp = prepare_output(path)
-    try:
+    with output_folder(path) as tmp:
         write_image(tmp / _IMAGE_NAMES["narrow"], capture.narrow, bit_depth=bit_depth)
         write_image(tmp / _IMAGE_NAMES["wide"], capture.wide, bit_depth=bit_depth)
         # the COR of a simulated capture is truth: the rig file says "unknown" (0, the
@@ -506,10 +504,6 @@ def write_capture(capture: Capture, path, *, bit_depth: int = 8) -> Path:
                 }
             )
             (td / "truth.json").write_text(json.dumps(meta, indent=2) + "\n")
-        commit_output(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return path
 
 

@@ -1,39 +1,19 @@
-"""Output folders, CSV files and figures of the benchmarks (written whole or not at all)."""
+"""CSV, JSON and markdown text of the benchmarks.
+
+The experiments write into :func:`dualdeblur.io.output_folder` (whole or not at all) and
+draw and save figures with :func:`dualdeblur.report.pyplot` and
+:func:`dualdeblur.report.finish_figure`.
+"""
 
 from __future__ import annotations
 
 import csv
 import json
 import math
-import shutil
 from collections.abc import Iterable, Sequence
-from contextlib import contextmanager
 from pathlib import Path
 
-import matplotlib
-import matplotlib.pyplot as plt
 import numpy as np
-
-from ..io import commit_output, prepare_output
-from ..report import save_figure
-
-
-@contextmanager
-def output_folder(path):
-    """Yield a temporary folder beside ``path``; move it into place on success.
-
-    ``path`` must not exist or be an empty folder (``FileExistsError``
-    otherwise, before any work); on an error the temporary folder is removed
-    and nothing appears at ``path``.
-    """
-    path = Path(path)
-    tmp = prepare_output(path)
-    try:
-        yield tmp
-        commit_output(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
 
 
 def fmt_value(v) -> str:
@@ -82,19 +62,6 @@ def _json_default(o):
     if isinstance(o, tuple):
         return list(o)
     return str(o)
-
-
-def pyplot():
-    """matplotlib's pyplot on the Agg backend (no display needed)."""
-    matplotlib.use("Agg")
-    return plt
-
-
-def save_png(fig, path) -> Path:
-    """Save a figure as PNG (atomically, never over a file) and close it."""
-    out = save_figure(fig, path)
-    plt.close(fig)
-    return out
 
 
 def nanmean(values) -> float:

@@ -70,7 +70,7 @@ from ..pipeline import DL_BMD, HOMOGRAPHY, NO_PRIOR, PLAIN_PRIOR, WITH_COR, Sett
 from ..solve.depth import estimate_depth
 from ..solve.latent import TV_WEIGHT, tv_deblur
 from ..synth import Capture
-from .spec import BORDER, ORACLE_MAX_ITER, bench_settings
+from .spec import BORDER, ORACLE_MAX_ITER, bench_settings, check_names, progress_fn
 
 __all__ = [
     "DEPTH_METRICS",
@@ -78,6 +78,7 @@ __all__ = [
     "METHODS",
     "TABLE_METHODS",
     "Estimate",
+    "check_methods",
     "describe_steps",
     "l0_kernel_size",
     "nonblind_deblur",
@@ -227,18 +228,21 @@ def nonblind_deblur(
 
 
 # ----------------------------------------------------------------------- methods
+def _pair_estimate(capture: Capture, narrow, wide, settings: Settings, extra=None) -> Estimate:
+    """The estimate of a method with no depth of its own: depth from its output pair."""
+    zn, zw = pair_depth(capture, narrow, wide, settings)
+    return Estimate(narrow, wide, zn, zw, "pair", {} if extra is None else extra)
+
+
 def method_blurred(capture: Capture, settings: Settings) -> Estimate:
     """The blurred input; depth from the blurred pair."""
-    n, w = _rgb(capture.narrow), _rgb(capture.wide)
-    zn, zw = pair_depth(capture, n, w, settings)
-    return Estimate(n, w, zn, zw, "pair")
+    return _pair_estimate(capture, _rgb(capture.narrow), _rgb(capture.wide), settings)
 
 
 def method_oracle(capture: Capture, settings: Settings) -> Estimate:
     """Non-blind TV deblurring with the true MDF, depth and COR (RGB, TV_WEIGHT)."""
     out = {k: nonblind_deblur(capture, k, tv_weight=TV_WEIGHT) for k in LENSES}
-    zn, zw = pair_depth(capture, out["narrow"], out["wide"], settings)
-    return Estimate(out["narrow"], out["wide"], zn, zw, "pair")
+    return _pair_estimate(capture, out["narrow"], out["wide"], settings)
 
 
 def _true_depth_step(truth) -> Callable:
@@ -329,8 +333,7 @@ def pipeline_method(
             "timings": dict(res.timings),
         }
         if used.depth is None:
-            zn, zw = pair_depth(capture, n, w, settings)
-            return Estimate(n, w, zn, zw, "pair", extra)
+            return _pair_estimate(capture, n, w, settings, extra)
         return Estimate(n, w, res.depth_narrow, res.depth_wide, "method", extra)
 
     oracle = [s for s, on in (("true COR", true_cor), ("true depth", true_depth)) if on]
@@ -354,8 +357,7 @@ def method_l0_uniform(capture: Capture, settings: Settings) -> Estimate:
         res = l0_blind_deblur(_rgb(getattr(capture, k)), ks)
         out[k] = _rgb(res.image)
         extra[f"kernel_{k}"] = res.kernel
-    zn, zw = pair_depth(capture, out["narrow"], out["wide"], settings)
-    return Estimate(out["narrow"], out["wide"], zn, zw, "pair", extra)
+    return _pair_estimate(capture, out["narrow"], out["wide"], settings, extra)
 
 
 #: The methods of the evaluation, in table order.
@@ -377,17 +379,23 @@ METHODS: dict[str, MethodFn] = {
 TABLE_METHODS = ("blurred", "oracle", "homography", "dl-bmd-noprior", "l0-uniform", "dl-bmd")
 
 
+def check_methods(methods) -> tuple[str, ...]:
+    """Names of :data:`METHODS` (one, or a sequence) as a tuple, refusing unknown or none.
+
+    Raises
+    ------
+    ValueError
+        No name, or a name not in :data:`METHODS` (the message lists them).
+    """
+    return check_names(methods, METHODS, "method")
+
+
 def _resolve(methods) -> dict[str, MethodFn]:
     if isinstance(methods, Mapping):
         out = dict(methods)
     else:
-        if isinstance(methods, str):
-            methods = [methods]
-        out = {}
-        for m in methods:
-            if m not in METHODS:
-                raise ValueError(f"unknown method {m!r}; expected one of {', '.join(METHODS)}")
-            out[m] = METHODS[m]
+        names = [methods] if isinstance(methods, str) else list(methods)
+        out = {m: METHODS[m] for m in check_methods(names)} if names else {}
     if not out:
         raise ValueError("no method to run; give at least one of " + ", ".join(METHODS))
     for name, fn in out.items():
@@ -426,7 +434,7 @@ def run_methods(
     if settings is None:
         blur = (capture.truth.info.get("blur_px") if capture.truth else None) or 15.0
         settings = bench_settings(blur)
-    say = progress or (lambda msg: None)
+    say = progress_fn(progress)
     out = {}
     for name, fn in fns.items():
         t0 = time.perf_counter()

@@ -3,7 +3,8 @@
 One place for what the tables and the figure experiments have in common: the
 image sizes and the blur they get, the base DL-BMD settings, the checks of
 their arguments (scenes, configurations, seeds, sizes, value lists), the
-simulated captures, the progress callback and the ``run.json`` record.
+simulated captures, the progress callback and the outputs (``run.json``, the
+files a figure experiment returns).
 :class:`Experiment` bundles the arguments of a figure experiment (scenes,
 configuration, seed, size, quick mode), checked once.
 """
@@ -38,10 +39,14 @@ __all__ = [
     "blur_for_size",
     "check_config",
     "check_configs",
+    "check_names",
     "check_scenes",
     "check_seed",
     "check_seeds",
     "check_size",
+    "default_size",
+    "elapsed",
+    "figure_outputs",
     "floats",
     "make_capture",
     "progress_fn",
@@ -149,22 +154,66 @@ def check_size(size) -> tuple[int, int]:
     return w, h
 
 
+def default_size(size, quick: bool) -> tuple[int, int]:
+    """The checked image size (:func:`check_size`), or the default for ``None``.
+
+    Parameters
+    ----------
+    size : (width, height), pixels, or None
+        ``None``: :data:`DEFAULT_SIZE`, or :data:`QUICK_SIZE` with ``quick``.
+    quick : bool
+
+    Returns
+    -------
+    (width, height) : tuple of int, pixels
+    """
+    return check_size((QUICK_SIZE if quick else DEFAULT_SIZE) if size is None else size)
+
+
+def check_names(names, known, what: str) -> tuple[str, ...]:
+    """Names (one, or a sequence) as a tuple, refusing none or one not in ``known``.
+
+    Parameters
+    ----------
+    names : str or sequence of str
+    known : collection of str
+        The names there are, in the order the message lists them.
+    what : str
+        What a name is (``"scene"``, ``"method"``), for the message.
+
+    Returns
+    -------
+    tuple of str
+        ``names`` in their order.
+
+    Raises
+    ------
+    ValueError
+        No name, or one not in ``known`` (the message lists ``known``).
+    """
+    if isinstance(names, str):
+        names = [names]
+    out = tuple(names)
+    if not out:
+        raise ValueError(f"no {what} given; choose from {', '.join(known)}")
+    for n in out:
+        if n not in known:
+            raise ValueError(f"unknown {what} {n!r}; expected one of {', '.join(known)}")
+    return out
+
+
 def check_scenes(scenes) -> tuple[str, ...]:
     """Scene names as a tuple, refusing unknown or no scenes."""
-    if isinstance(scenes, str):
-        scenes = [scenes]
-    out = tuple(scenes)
-    if not out:
-        raise ValueError(f"no scene given; choose from {', '.join(SCENES)}")
-    for s in out:
-        if s not in SCENES:
-            raise ValueError(f"unknown scene {s!r}; expected one of {', '.join(SCENES)}")
-    return out
+    return check_names(scenes, SCENES, "scene")
+
+
+def _is_seed(seed) -> bool:
+    return not isinstance(seed, bool) and isinstance(seed, (int, np.integer)) and seed >= 0
 
 
 def check_seed(seed) -> int:
     """One capture seed: a non-negative int."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if not _is_seed(seed):
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     return int(seed)
 
@@ -175,7 +224,7 @@ def check_seeds(seeds) -> tuple[int, ...]:
         seeds = [seeds]
     out = []
     for s in seeds:
-        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+        if not _is_seed(s):
             raise ValueError(f"seeds must be non-negative integers, got {s!r}")
         out.append(int(s))
     if not out:
@@ -211,6 +260,11 @@ def floats(values: Iterable, name: str, lo=-math.inf, hi=math.inf) -> tuple[floa
 def progress_fn(progress: Callable[[str], None] | None) -> Callable[[str], None]:
     """``progress``, or a callback that prints nothing."""
     return progress or (lambda msg: None)
+
+
+def elapsed(t0: float) -> str:
+    """``"(elapsed N s)"``: the whole seconds since ``t0``, a :func:`time.perf_counter` value."""
+    return f"(elapsed {time.perf_counter() - t0:.0f} s)"
 
 
 # ----------------------------------------------------------------------- captures
@@ -304,7 +358,7 @@ class Experiment:
             scenes=check_scenes(tuple(default_scenes) if scenes is None else scenes),
             config=check_config(config),
             seed=check_seed(seed),
-            size=check_size((QUICK_SIZE if quick else DEFAULT_SIZE) if size is None else size),
+            size=default_size(size, quick),
             quick=bool(quick),
         )
 
@@ -339,12 +393,28 @@ class Experiment:
         }
 
 
-def write_run(folder, command: str, fields: dict, t0: float) -> Path:
-    """Write ``run.json``: the command, ``fields`` and the wall time since ``t0`` (seconds).
+# ----------------------------------------------------------------------- outputs
+def write_run(folder, command: str, fields: dict, wall_s: float) -> Path:
+    """Write ``run.json``: ``{"command": command, **fields, "wall_s": wall_s}`` (seconds)."""
+    return write_json(Path(folder) / "run.json", {"command": command, **fields, "wall_s": wall_s})
 
-    ``t0`` is a :func:`time.perf_counter` reading.
+
+def figure_outputs(out_dir, stem: str, rows: list) -> dict:
+    """What a figure experiment returns: the paths of its CSV file and figure, and its rows.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The experiment's output folder.
+    stem : str
+        Name of both files without the ending.
+    rows : list of tuple
+        The rows of the CSV file.
+
+    Returns
+    -------
+    dict
+        ``csv`` (``out_dir/<stem>.csv``), ``figure`` (``out_dir/<stem>.png``), ``rows``.
     """
-    return write_json(
-        Path(folder) / "run.json",
-        {"command": command, **fields, "wall_s": time.perf_counter() - t0},
-    )
+    out = Path(out_dir)
+    return {"csv": out / f"{stem}.csv", "figure": out / f"{stem}.png", "rows": rows}

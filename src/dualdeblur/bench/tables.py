@@ -25,6 +25,7 @@ import numpy as np
 
 from ..camera import LENSES
 from ..data import SCENES, load_scene
+from ..io import output_folder
 from ..metrics import MAX_ALIGN_SHIFT_PX, psnr
 from ..pipeline import (
     DL_BMD,
@@ -37,19 +38,12 @@ from ..pipeline import (
     plain_prior,
     window_prior,
 )
-from ._output import (
-    fmt_cell,
-    markdown_table,
-    nanmean,
-    output_folder,
-    pyplot,
-    save_png,
-    write_csv,
-    write_json,
-)
+from ..report import finish_figure, pyplot
+from ._output import fmt_cell, markdown_table, nanmean, write_csv
 from .harness import (
     METHODS,
     TABLE_METHODS,
+    check_methods,
     describe_steps,
     pipeline_method,
     run_methods,
@@ -57,15 +51,16 @@ from .harness import (
 )
 from .spec import (
     BORDER,
-    DEFAULT_SIZE,
-    QUICK_SIZE,
     bench_settings,
     blur_for_size,
     check_configs,
     check_scenes,
     check_seeds,
-    check_size,
+    default_size,
+    elapsed,
     make_capture,
+    progress_fn,
+    write_run,
 )
 
 __all__ = [
@@ -140,11 +135,12 @@ PAPER_TABLE_5_2 = {
 
 
 # ----------------------------------------------------------------------- checks
-def _defaults(scenes, seeds, size, quick):
+def _defaults(scenes, seeds, size, quick, blur_px):
+    """The checked scenes, seeds, size and blur (pixels) of a table, defaults for ``None``."""
     scenes = check_scenes((SCENES[:1] if quick else SCENES) if scenes is None else scenes)
     seeds = check_seeds((0,) if seeds is None else seeds)
-    size = check_size((QUICK_SIZE if quick else DEFAULT_SIZE) if size is None else size)
-    return scenes, seeds, size
+    size = default_size(size, quick)
+    return scenes, seeds, size, blur_for_size(size) if blur_px is None else float(blur_px)
 
 
 def _rows(method, config, scene, seed, scores):
@@ -159,28 +155,105 @@ def _means(rows) -> dict:
     return {k: nanmean(v) for k, v in acc.items()}
 
 
-def _run_grid(captures, methods, settings_of, progress, keep):
-    """Run ``methods`` on every capture; rows, per-method times, kept estimates."""
-    say = progress or (lambda msg: None)
+def _captures(keys, size, blur) -> list:
+    """``(key, make)`` per ``key = (scene, block, seed)``: ``make()`` simulates its capture.
+
+    A block is a configuration of :data:`dualdeblur.synth.CONFIGS` or
+    :data:`UNCONSTRAINED` (narrow-wide, unconstrained protocol); each scene is
+    loaded once, when its first capture is made.
+    """
+    loaded = {}
+
+    def maker(scene, block, seed):
+        def make():
+            if scene not in loaded:
+                loaded[scene] = load_scene(scene)
+            if block == UNCONSTRAINED:
+                kw = {"config": "narrow-wide", "protocol": "unconstrained"}
+            else:
+                kw = {"config": block}
+            return make_capture(loaded[scene], seed=seed, size=size, blur_px=blur, **kw)
+
+        return make
+
+    return [(key, maker(*key)) for key in keys]
+
+
+def _run_grid(tmp, stem, keys, methods, *, size, blur, quick, progress, keep=None):
+    """Run ``methods`` on the capture of every key and write the rows to ``tmp/<stem>.csv``.
+
+    ``keys`` are ``(scene, block, seed)`` (:func:`_captures`, views of ``size``, ``blur``
+    pixels); the methods get :func:`bench_settings` of ``blur``, ``quick`` and the seed.
+
+    Returns
+    -------
+    rows : list of tuple
+        The CSV rows (:data:`CSV_COLUMNS`).
+    means : dict
+        :func:`_means` of the rows.
+    seconds : dict method -> float
+        Mean run time per capture, seconds.
+    kept : dict
+        The estimates of the capture ``keep`` by method, and ``"_capture"``.
+    wall : float
+        Seconds for the whole grid.
+    """
+    say = progress_fn(progress)
     rows, times, kept = [], defaultdict(list), {}
     t_start = time.perf_counter()
-    for key, make in captures:
+    for key, make in _captures(keys, size, blur):
         scene, config, seed = key
         cap = make()
-        settings = settings_of(cap, seed)
+        settings = bench_settings(blur, quick=quick, seed=seed)
         for name, fn in methods.items():
             est = run_methods(cap, {name: fn}, settings=settings)[name]
             times[name].append(est.seconds)
             rows += _rows(name, config, scene, seed, score(cap, est))
-            say(
-                f"{scene} {config} seed {seed} {name}: {est.seconds:.1f} s "
-                f"(elapsed {time.perf_counter() - t_start:.0f} s)"
-            )
+            say(f"{scene} {config} seed {seed} {name}: {est.seconds:.1f} s {elapsed(t_start)}")
             if key == keep:
                 kept[name] = est
         if key == keep:
             kept["_capture"] = cap
-    return rows, dict(times), kept, time.perf_counter() - t_start
+    wall = time.perf_counter() - t_start
+    write_csv(tmp / f"{stem}.csv", CSV_COLUMNS, rows)
+    seconds = {m: nanmean(t) for m, t in times.items()}
+    return rows, _means(rows), seconds, kept, wall
+
+
+def _write_run(tmp, command: str, fields: dict, seconds: dict, wall: float) -> None:
+    """``run.json`` of a table: ``fields``, the border, the mean seconds per method, ``wall``."""
+    fields = {**fields, "border_px": BORDER, "mean_seconds_per_capture": seconds}
+    write_run(tmp, command, fields, wall)
+
+
+def _outputs(out_dir, stem: str, means: dict, seconds: dict, wall: float, **files) -> dict:
+    """What a table returns: the paths of its files in ``out_dir``, its means and timings.
+
+    ``csv`` (``<stem>.csv``), ``markdown`` (``<stem>.md``), one path per ``files`` item
+    (key -> file name), ``means``, ``seconds`` and ``wall_s``.
+    """
+    out = Path(out_dir)
+    paths = {"csv": out / f"{stem}.csv", "markdown": out / f"{stem}.md"}
+    paths.update({k: out / name for k, name in files.items()})
+    return {**paths, "means": means, "seconds": seconds, "wall_s": wall}
+
+
+def _intro(per: str, scenes, seeds, quick: bool, text: str) -> str:
+    """The paragraph under a table's title: what the means are over, ``text``, quick mode."""
+    return (
+        f"Means over {len(scenes) * len(seeds)} capture(s){per}: scenes {', '.join(scenes)}; "
+        f"seeds {', '.join(map(str, seeds))}. {text}"
+        + (" **Quick mode: a smoke test, not a measurement.**" if quick else "")
+    )
+
+
+def _timing(seconds: dict, wall: float) -> str:
+    """The markdown line of the mean run time per method and the wall time."""
+    return (
+        "Mean run time per capture (s): "
+        + ", ".join(f"{m} {fmt_cell(t, 1)}" for m, t in seconds.items())
+        + f"; wall time {wall:.0f} s."
+    )
 
 
 # ----------------------------------------------------------------------- Table S1
@@ -244,54 +317,27 @@ def table_s1(
     :data:`BORDER`-pixel border is cropped first. Methods without a depth of
     their own get the depth of their output pair (DL-BMD's depth step, once).
     """
-    scenes, seeds, size = _defaults(scenes, seeds, size, quick)
+    scenes, seeds, size, blur = _defaults(scenes, seeds, size, quick, blur_px)
     configs = check_configs(configs)
     if not configs and not unconstrained:
         raise ValueError("nothing to run: give a configuration or unconstrained=True")
-    fns = {m: METHODS[m] for m in _check_methods(methods)}
-    blur = blur_for_size(size) if blur_px is None else float(blur_px)
+    fns = {m: METHODS[m] for m in check_methods(methods)}
     blocks = list(configs) + ([UNCONSTRAINED] if unconstrained else [])
     keep_config = "narrow-wide" if "narrow-wide" in blocks else blocks[0]
     keep = (scenes[0], keep_config, seeds[0])
-    loaded = {}
-
-    def scene_of(name):
-        if name not in loaded:
-            loaded[name] = load_scene(name)
-        return loaded[name]
-
-    def maker(scene, block, seed):
-        def make():
-            if block == UNCONSTRAINED:
-                return make_capture(
-                    scene_of(scene),
-                    config="narrow-wide",
-                    protocol="unconstrained",
-                    seed=seed,
-                    size=size,
-                    blur_px=blur,
-                )
-            return make_capture(scene_of(scene), config=block, seed=seed, size=size, blur_px=blur)
-
-        return make
-
-    captures = [
-        ((sc, block, seed), maker(sc, block, seed))
-        for sc in scenes
-        for block in blocks
-        for seed in seeds
-    ]
+    keys = [(sc, block, seed) for sc in scenes for block in blocks for seed in seeds]
     with output_folder(out_dir) as tmp:
-        rows, times, kept, wall = _run_grid(
-            captures,
+        rows, means, seconds, kept, wall = _run_grid(
+            tmp,
+            "table_s1",
+            keys,
             fns,
-            lambda cap, seed: bench_settings(blur, quick=quick, seed=seed),
-            progress,
-            keep,
+            size=size,
+            blur=blur,
+            quick=quick,
+            progress=progress,
+            keep=keep,
         )
-        write_csv(tmp / "table_s1.csv", CSV_COLUMNS, rows)
-        means = _means(rows)
-        seconds = {m: nanmean(t) for m, t in times.items()}
         md = _table_s1_markdown(
             means, fns, blocks, scenes, seeds, size, blur, quick, seconds, wall
         )
@@ -299,10 +345,10 @@ def table_s1(
         _crops_figure(
             kept, tmp / "table_s1_crops.png", title=f"{keep[0]}, {keep[1]}, seed {keep[2]}"
         )
-        write_json(
-            tmp / "run.json",
+        _write_run(
+            tmp,
+            "table-s1",
             {
-                "command": "table-s1",
                 "scenes": scenes,
                 "configs": blocks,
                 "seeds": seeds,
@@ -310,40 +356,19 @@ def table_s1(
                 "blur_px": blur,
                 "quick": quick,
                 "methods": list(fns),
-                "border_px": BORDER,
-                "mean_seconds_per_capture": seconds,
-                "wall_s": wall,
             },
+            seconds,
+            wall,
         )
-    out = Path(out_dir)
-    return {
-        "csv": out / "table_s1.csv",
-        "markdown": out / "table_s1.md",
-        "figure": out / "table_s1_crops.png",
-        "means": means,
-        "seconds": seconds,
-        "wall_s": wall,
-    }
-
-
-def _check_methods(methods) -> tuple[str, ...]:
-    if isinstance(methods, str):
-        methods = [methods]
-    out = tuple(methods)
-    if not out:
-        raise ValueError(f"no method given; choose from {', '.join(METHODS)}")
-    for m in out:
-        if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; expected one of {', '.join(METHODS)}")
-    return out
+    return _outputs(out_dir, "table_s1", means, seconds, wall, figure="table_s1_crops.png")
 
 
 def _table_s1_markdown(means, fns, blocks, scenes, seeds, size, blur, quick, seconds, wall):
+    def mean(m, block, lens, metric):
+        return means.get((m, block, lens, metric), float("nan"))
+
     def triple(m, block, lens):
-        return " / ".join(
-            fmt_cell(means.get((m, block, lens, k), float("nan")), d)
-            for k, d in (("psnr", 2), ("ifc", 2), ("vif", 2))
-        )
+        return " / ".join(fmt_cell(mean(m, block, lens, k)) for k in ("psnr", "ifc", "vif"))
 
     header = ["Method"]
     for b in blocks:
@@ -356,7 +381,7 @@ def _table_s1_markdown(means, fns, blocks, scenes, seeds, size, blur, quick, sec
             r += [
                 triple(m, b, "narrow"),
                 triple(m, b, "wide"),
-                fmt_cell(means.get((m, b, "narrow", "depth_psnr"), float("nan"))),
+                fmt_cell(mean(m, b, "narrow", "depth_psnr")),
             ]
         rows.append(r)
     header2 = ["Method"]
@@ -373,32 +398,35 @@ def _table_s1_markdown(means, fns, blocks, scenes, seeds, size, blur, quick, sec
         r = [m]
         for b in blocks:
             r += [
-                fmt_cell(means.get((m, b, "narrow", "psnr_aligned"), float("nan")))
+                fmt_cell(mean(m, b, "narrow", "psnr_aligned"))
                 + " / "
-                + fmt_cell(means.get((m, b, "wide", "psnr_aligned"), float("nan"))),
-                fmt_cell(means.get((m, b, "narrow", "ssim"), float("nan")), 3)
+                + fmt_cell(mean(m, b, "wide", "psnr_aligned")),
+                fmt_cell(mean(m, b, "narrow", "ssim"), 3)
                 + " / "
-                + fmt_cell(means.get((m, b, "wide", "ssim"), float("nan")), 3),
-                fmt_cell(means.get((m, b, "narrow", "depth_rmse"), float("nan")), 3),
-                fmt_cell(means.get((m, b, "narrow", "bad_pixel_ratio"), float("nan")), 3),
+                + fmt_cell(mean(m, b, "wide", "ssim"), 3),
+                fmt_cell(mean(m, b, "narrow", "depth_rmse"), 3),
+                fmt_cell(mean(m, b, "narrow", "bad_pixel_ratio"), 3),
             ]
         rows2.append(r)
     paper_rows = []
     for c, tab in PAPER_TABLE_S1.items():
         for who, (p, i, v, d) in tab.items():
             paper_rows.append([SHORT[c], who, f"{p:.2f} / {i:.2f} / {v:.2f}", f"{d:.2f}"])
-    n = len(scenes) * len(seeds)
     lines = [
         "# Table S1: generalisability to dual-lens set-ups (simulated captures)",
         "",
-        f"Means over {n} capture(s) per block: scenes {', '.join(scenes)}; seeds "
-        f"{', '.join(map(str, seeds))}. Views {size[0]}x{size[1]} px, largest blur "
-        f"{blur:.1f} px on the narrow lens, equal exposure windows except the "
-        f"unconstrained block (narrow-wide, exposure overlap 10-100 %, COR in a +-30 cm "
-        f"cube). Metrics after cropping {BORDER} px from every side; depth on the narrow "
-        "view over pixels the source saw. Methods without depth of their own (blurred, "
-        "oracle, homography, l0-uniform) get the depth of their output pair."
-        + (" **Quick mode: a smoke test, not a measurement.**" if quick else ""),
+        _intro(
+            " per block",
+            scenes,
+            seeds,
+            quick,
+            f"Views {size[0]}x{size[1]} px, largest blur "
+            f"{blur:.1f} px on the narrow lens, equal exposure windows except the "
+            f"unconstrained block (narrow-wide, exposure overlap 10-100 %, COR in a +-30 cm "
+            f"cube). Metrics after cropping {BORDER} px from every side; depth on the narrow "
+            "view over pixels the source saw. Methods without depth of their own (blurred, "
+            "oracle, homography, l0-uniform) get the depth of their output pair.",
+        ),
         "",
         markdown_table(header, rows),
         "More metrics (PSNR after the best translation of up to "
@@ -407,9 +435,7 @@ def _table_s1_markdown(means, fns, blocks, scenes, seeds, size, blur, quick, sec
         "share of pixels off by more than 5 %, narrow view):",
         "",
         markdown_table(header2, rows2),
-        "Mean run time per capture (s): "
-        + ", ".join(f"{m} {fmt_cell(t, 1)}" for m, t in seconds.items())
-        + f"; wall time {wall:.0f} s.",
+        _timing(seconds, wall),
         "",
         "The paper's Table S1 (its own captures, 52/26 mm lenses, three examples; one image "
         "PSNR/IFC/VIF per configuration), for reference:",
@@ -441,8 +467,7 @@ def _crops_figure(kept, path, *, title):
         ax.set_title(label, fontsize=9)
         ax.axis("off")
     fig.suptitle(f"narrow view, centre crop: {title}", fontsize=10)
-    fig.tight_layout()
-    save_png(fig, path)
+    finish_figure(fig, path)
 
 
 # ----------------------------------------------------------------------- ablation
@@ -483,50 +508,25 @@ def ablation(
         ``seconds``, ``wall_s``.
     """
     variants = ablation_steps(prior)
-    scenes, seeds, size = _defaults(scenes, seeds, size, quick)
-    blur = blur_for_size(size) if blur_px is None else float(blur_px)
+    scenes, seeds, size, blur = _defaults(scenes, seeds, size, quick, blur_px)
     fns = {
         name: METHODS[name] if steps is None else pipeline_method(name, steps=steps)
         for name, steps in variants.items()
     }
-    loaded = {}
-
-    def maker(scene, seed):
-        def make():
-            if scene not in loaded:
-                loaded[scene] = load_scene(scene)
-            return make_capture(
-                loaded[scene],
-                config="narrow-wide",
-                protocol="unconstrained",
-                seed=seed,
-                size=size,
-                blur_px=blur,
-            )
-
-        return make
-
-    captures = [((sc, UNCONSTRAINED, seed), maker(sc, seed)) for sc in scenes for seed in seeds]
+    keys = [(sc, UNCONSTRAINED, seed) for sc in scenes for seed in seeds]
     with output_folder(out_dir) as tmp:
-        rows, times, _, wall = _run_grid(
-            captures,
-            fns,
-            lambda cap, seed: bench_settings(blur, quick=quick, seed=seed),
-            progress,
-            None,
+        rows, means, seconds, _, wall = _run_grid(
+            tmp, "ablation", keys, fns, size=size, blur=blur, quick=quick, progress=progress
         )
-        write_csv(tmp / "ablation.csv", CSV_COLUMNS, rows)
-        means = _means(rows)
-        seconds = {m: nanmean(t) for m, t in times.items()}
         (tmp / "ablation.md").write_text(
             _ablation_markdown(
                 means, rows, fns, scenes, seeds, size, blur, quick, prior, seconds, wall
             )
         )
-        write_json(
-            tmp / "run.json",
+        _write_run(
+            tmp,
+            "ablation",
             {
-                "command": "ablation",
                 "scenes": scenes,
                 "seeds": seeds,
                 "size": size,
@@ -536,19 +536,11 @@ def ablation(
                 "variants": {
                     k: None if v is None else describe_steps(v) for k, v in variants.items()
                 },
-                "border_px": BORDER,
-                "mean_seconds_per_capture": seconds,
-                "wall_s": wall,
             },
+            seconds,
+            wall,
         )
-    out = Path(out_dir)
-    return {
-        "csv": out / "ablation.csv",
-        "markdown": out / "ablation.md",
-        "means": means,
-        "seconds": seconds,
-        "wall_s": wall,
-    }
+    return _outputs(out_dir, "ablation", means, seconds, wall)
 
 
 def ablation_steps(prior: str = "window") -> dict[str, Steps | None]:
@@ -592,74 +584,52 @@ def _ablation_markdown(means, rows, fns, scenes, seeds, size, blur, quick, prior
     def row(label, fn, digits=2):
         return [label] + [fmt_cell(fn(n), digits) for n in names]
 
-    c = UNCONSTRAINED
+    def mean_of(lens, metric):
+        return lambda n: means.get((n, UNCONSTRAINED, lens, metric), float("nan"))
+
     table = [
         row("Image (mean of both lenses)", lambda n: nanmean(image[n])),
-        row("Image, narrow", lambda n: means.get((n, c, "narrow", "psnr"), float("nan"))),
-        row("Image, wide", lambda n: means.get((n, c, "wide", "psnr"), float("nan"))),
-        row(
-            "Depth (narrow view)",
-            lambda n: means.get((n, c, "narrow", "depth_psnr"), float("nan")),
-        ),
+        row("Image, narrow", mean_of("narrow", "psnr")),
+        row("Image, wide", mean_of("wide", "psnr")),
+        row("Depth (narrow view)", mean_of("narrow", "depth_psnr")),
     ]
     extra = [
-        row(
-            "Aligned PSNR narrow",
-            lambda n: means.get((n, c, "narrow", "psnr_aligned"), float("nan")),
-        ),
-        row(
-            "Aligned PSNR wide",
-            lambda n: means.get((n, c, "wide", "psnr_aligned"), float("nan")),
-        ),
-        row(
-            "Pose-aligned PSNR narrow",
-            lambda n: means.get((n, c, "narrow", "psnr_pose_aligned"), float("nan")),
-        ),
-        row(
-            "Pose-aligned PSNR wide",
-            lambda n: means.get((n, c, "wide", "psnr_pose_aligned"), float("nan")),
-        ),
-        row("SSIM narrow", lambda n: means.get((n, c, "narrow", "ssim"), float("nan")), 3),
-        row("SSIM wide", lambda n: means.get((n, c, "wide", "ssim"), float("nan")), 3),
-        row(
-            "Depth RMSE (m)", lambda n: means.get((n, c, "narrow", "depth_rmse"), float("nan")), 3
-        ),
-        row(
-            "Bad-pixel ratio",
-            lambda n: means.get((n, c, "narrow", "bad_pixel_ratio"), float("nan")),
-            3,
-        ),
-        row("COR error (m)", lambda n: means.get((n, c, "rig", "cor_error_m"), float("nan")), 3),
-        row(
-            "COR error at the start (m)",
-            lambda n: means.get((n, c, "rig", "cor_start_error_m"), float("nan")),
-            3,
-        ),
+        row("Aligned PSNR narrow", mean_of("narrow", "psnr_aligned")),
+        row("Aligned PSNR wide", mean_of("wide", "psnr_aligned")),
+        row("Pose-aligned PSNR narrow", mean_of("narrow", "psnr_pose_aligned")),
+        row("Pose-aligned PSNR wide", mean_of("wide", "psnr_pose_aligned")),
+        row("SSIM narrow", mean_of("narrow", "ssim"), 3),
+        row("SSIM wide", mean_of("wide", "ssim"), 3),
+        row("Depth RMSE (m)", mean_of("narrow", "depth_rmse"), 3),
+        row("Bad-pixel ratio", mean_of("narrow", "bad_pixel_ratio"), 3),
+        row("COR error (m)", mean_of("rig", "cor_error_m"), 3),
+        row("COR error at the start (m)", mean_of("rig", "cor_start_error_m"), 3),
     ]
     paper = [
         ["Image"] + [f"{v:.2f}" for v in PAPER_TABLE_5_2["image"]],
         ["Depth"] + [f"{v:.2f}" for v in PAPER_TABLE_5_2["depth"]],
     ]
-    n = len(scenes) * len(seeds)
     lines = [
         "# Ablation: the DL prior and the COR step (thesis Table 5.2)",
         "",
-        f"Means over {n} capture(s): scenes {', '.join(scenes)}; seeds "
-        f"{', '.join(map(str, seeds))}. Unconstrained protocol: narrow-wide, views "
-        f"{size[0]}x{size[1]} px, largest blur {blur:.1f} px on the narrow lens, exposure "
-        "overlap 10-100 % and COR in a +-30 cm cube drawn per seed. 'W/ prior' is "
-        f"`MdfStep(prior={prior}_prior)`; 'W/ COR' runs `CorStep()`, 'W/o COR' keeps the "
-        "COR at the optical centre. "
-        f"Metrics after cropping {BORDER} px from every side; 'aligned' after the best "
-        "translation, 'pose-aligned' after the best camera pose about the true COR with the "
-        "true depth (a blind estimate is defined up to a global pose)."
-        + (" **Quick mode: a smoke test, not a measurement.**" if quick else ""),
+        _intro(
+            "",
+            scenes,
+            seeds,
+            quick,
+            "Unconstrained protocol: narrow-wide, views "
+            f"{size[0]}x{size[1]} px, largest blur {blur:.1f} px on the narrow lens, exposure "
+            "overlap 10-100 % and COR in a +-30 cm cube drawn per seed. 'W/ prior' is "
+            f"`MdfStep(prior={prior}_prior)`; 'W/ COR' runs `CorStep()`, 'W/o COR' keeps the "
+            "COR at the optical centre. "
+            f"Metrics after cropping {BORDER} px from every side; 'aligned' after the best "
+            "translation, 'pose-aligned' after the best camera pose about the true COR with "
+            "the true depth (a blind estimate is defined up to a global pose).",
+        ),
         "",
         markdown_table(header, table),
         markdown_table(["More"] + header[1:], extra),
-        "Mean run time per capture (s): "
-        + ", ".join(f"{m} {fmt_cell(t, 1)}" for m, t in seconds.items())
-        + f"; wall time {wall:.0f} s.",
+        _timing(seconds, wall),
         "",
         "The thesis' Table 5.2 (five Middlebury examples, Köhler trajectories), for reference:",
         "",

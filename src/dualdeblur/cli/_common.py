@@ -22,6 +22,7 @@ __all__ = [
     "EXIT_USAGE",
     "CLIError",
     "DefaultsFormatter",
+    "add_output_argument",
     "check_new_output",
     "check_output_dir",
     "log",
@@ -92,6 +93,22 @@ class DefaultsFormatter(argparse.HelpFormatter):
         if isinstance(default, list | tuple):
             return text + " (default: " + " ".join(str(v) for v in default) + ")"
         return text + " (default: %(default)s)"
+
+
+def add_output_argument(parser, help_text: str, *, metavar: str = "DIR") -> None:
+    """Add the required ``-o/--output`` path a sub-command writes to.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser or argument group
+    help_text : str
+        What is written there and what may be there already.
+    metavar : str
+        Its name in the usage line.
+    """
+    parser.add_argument(
+        "-o", "--output", type=Path, required=True, metavar=metavar, help=help_text
+    )
 
 
 def log(args: argparse.Namespace, msg: str) -> None:

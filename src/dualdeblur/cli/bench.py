@@ -32,7 +32,14 @@ from ..bench.harness import METHODS, TABLE_METHODS
 from ..bench.spec import DEFAULT_SIZE, QUICK_SIZE, check_size
 from ..data import SCENES
 from ..synth import CONFIGS
-from ._common import CLIError, DefaultsFormatter, check_output_dir, log, progress
+from ._common import (
+    CLIError,
+    DefaultsFormatter,
+    add_output_argument,
+    check_output_dir,
+    log,
+    progress,
+)
 
 __all__ = ["EXPERIMENTS", "add_parser", "parse_size"]
 
@@ -67,28 +74,22 @@ def _names(text: str) -> tuple[str, ...]:
     return tuple(s.strip() for s in str(text).split(",") if s.strip())
 
 
-def _scene_list(text: str) -> tuple[str, ...]:
-    names = _names(text)
-    if names == ("all",):
-        return tuple(SCENES)
-    bad = [s for s in names if s not in SCENES]
-    if bad or not names:
-        raise argparse.ArgumentTypeError(
-            f"unknown scene {bad[0] if bad else text!r}; choose from {', '.join(SCENES)} or 'all' "
-            "(comma-separated)"
-        )
-    return names
-
-
-def _choice_list(text, choices, what) -> tuple[str, ...]:
+def _choice_list(text, choices, what, hint="") -> tuple[str, ...]:
+    """Comma-separated names among ``choices`` (argparse type); ``hint`` ends the error."""
     names = _names(text)
     bad = [s for s in names if s not in choices]
     if bad or not names:
         raise argparse.ArgumentTypeError(
-            f"unknown {what} {bad[0] if bad else text!r}; choose from {', '.join(choices)}"
-            + (" (comma-separated)" if what == "method" else "")
+            f"unknown {what} {bad[0] if bad else text!r}; choose from {', '.join(choices)}{hint}"
         )
     return names
+
+
+def _scene_list(text: str) -> tuple[str, ...]:
+    """Comma-separated bundled scenes, or ``all`` (argparse type)."""
+    if _names(text) == ("all",):
+        return tuple(SCENES)
+    return _choice_list(text, SCENES, "scene", " or 'all' (comma-separated)")
 
 
 def _name_list(text: str) -> tuple[str, ...]:
@@ -99,14 +100,7 @@ def _name_list(text: str) -> tuple[str, ...]:
 
 
 def _common(p, *, multi_seed: bool, scenes_default: str) -> None:
-    p.add_argument(
-        "-o",
-        "--output",
-        type=Path,
-        required=True,
-        metavar="DIR",
-        help="output folder to create (must not exist, or be empty)",
-    )
+    add_output_argument(p, "output folder to create (must not exist, or be empty)")
     p.add_argument(
         "--quick",
         action="store_true",
@@ -189,7 +183,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--methods",
-        type=lambda s: _choice_list(s, tuple(METHODS), "method"),
+        type=lambda s: _choice_list(s, tuple(METHODS), "method", " (comma-separated)"),
         default=TABLE_METHODS,
         metavar="LIST",
         help=f"comma-separated methods among {', '.join(METHODS)} "

@@ -12,7 +12,15 @@ from ..camera import LENSES, Rig, read_rig
 from ..io import read_image
 from ..pipeline import Settings, deblur
 from ..results import write_result
-from ._common import CLIError, DefaultsFormatter, check_new_output, log, progress, warn
+from ._common import (
+    CLIError,
+    DefaultsFormatter,
+    add_output_argument,
+    check_new_output,
+    log,
+    progress,
+    warn,
+)
 
 __all__ = ["add_parser", "depth_warning", "run"]
 
@@ -49,14 +57,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("--wide", type=Path, metavar="PNG", help="blurred wide image")
     p.add_argument("--rig", type=Path, metavar="TOML", help="rig TOML (see dualdeblur.camera)")
-    p.add_argument(
-        "-o",
-        "--output",
-        type=Path,
-        required=True,
-        metavar="OUT",
-        help="result folder to create (must not exist, or be empty)",
-    )
+    add_output_argument(p, "result folder to create (must not exist, or be empty)", metavar="OUT")
     p.add_argument(
         "--scales", type=int, default=_DEFAULTS.n_scales, metavar="N", help="number of scales"
     )

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from . import deblur, evaluate, synth
-from ._common import DefaultsFormatter, check_output_dir, run_command
+from ._common import DefaultsFormatter, add_output_argument, check_output_dir, run_command
 
 __all__ = ["add_parser", "run"]
 
@@ -21,14 +20,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "against the truth, writing the figures to DIR/evaluation.json.",
         formatter_class=DefaultsFormatter,
     )
-    p.add_argument(
-        "-o",
-        "--output",
-        type=Path,
-        required=True,
-        metavar="DIR",
-        help="folder to create (must not exist, or be empty; parents are created)",
-    )
+    add_output_argument(p, "folder to create (must not exist, or be empty; parents are created)")
     p.add_argument(
         "--seed",
         type=int,

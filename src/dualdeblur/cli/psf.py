@@ -11,7 +11,7 @@ from ..blur import LensBlur
 from ..camera import LENSES
 from ..report import plot_psf_field
 from ..synth import read_capture
-from ._common import CLIError, DefaultsFormatter, log
+from ._common import CLIError, DefaultsFormatter, add_output_argument, log
 
 __all__ = ["add_parser", "run"]
 
@@ -35,14 +35,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar="CAPTURE_DIR",
         help="capture folder written by 'dualdeblur synth' (with truth/)",
     )
-    p.add_argument(
-        "-o",
-        "--output",
-        type=Path,
-        required=True,
-        metavar="FILE.png",
-        help="PNG to write (must not exist)",
-    )
+    add_output_argument(p, "PNG to write (must not exist)", metavar="FILE.png")
     p.add_argument(
         "--grid",
         type=int,

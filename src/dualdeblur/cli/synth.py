@@ -28,7 +28,7 @@ from ..synth import (
     simulate,
     write_capture,
 )
-from ._common import CLIError, DefaultsFormatter, check_new_output, log
+from ._common import CLIError, DefaultsFormatter, add_output_argument, check_new_output, log
 
 __all__ = ["add_parser", "run"]
 
@@ -171,14 +171,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="image size of both views (default: half the source)",
     )
     out = p.add_argument_group("output")
-    out.add_argument(
-        "-o",
-        "--output",
-        type=Path,
-        required=True,
-        metavar="DIR",
-        help="capture folder to create (must not exist, or be empty)",
-    )
+    add_output_argument(out, "capture folder to create (must not exist, or be empty)")
     out.add_argument(
         "--bit-depth", type=int, choices=(8, 16), default=8, help="bit depth of the blurred PNGs"
     )

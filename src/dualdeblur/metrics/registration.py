@@ -284,8 +284,9 @@ def psnr_rotation_aligned(
     -------
     float, dB
     """
-    aligned, _ = align_rotation(estimate, reference, K, max_shift=max_shift, border=border)
-    return psnr(aligned, reference, data_range=data_range, border=border)
+    # align_rotation is align_pose about the optical centre
+    kw = {"data_range": data_range, "border": border, "max_shift": max_shift}
+    return psnr_pose_aligned(estimate, reference, K, depth=None, cor=None, **kw)
 
 
 def psnr_pose_aligned(

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy import ndimage
+from skimage.registration import optical_flow_tvl1
 
 from ..camera import Rig
 from ..colour import grey
@@ -269,8 +270,6 @@ def flow_tvl1(i0: np.ndarray, i1: np.ndarray) -> np.ndarray:
     Same arguments and convention as :func:`flow_dis`. Slower (about 30x
     DIS's medium preset on a 370x250 pair, docs/depth.md).
     """
-    from skimage.registration import optical_flow_tvl1
-
     v, u = optical_flow_tvl1(np.asarray(i0, np.float32), np.asarray(i1, np.float32))
     return np.stack([u, v], axis=-1).astype(np.float32)
 

@@ -19,17 +19,15 @@ import cv2
 import numpy as np
 from scipy import fft as sfft
 
+from ...io import check_positive_number
 from .primitives import (
-    as_channels,
     check_image,
     check_kernel,
-    check_positive,
     diff_denominator,
-    fast_shape,
     grad_adjoint_periodic,
     grad_periodic,
     otf,
-    wrap_boundary,
+    pad_periodic,
 )
 
 __all__ = [
@@ -74,6 +72,38 @@ BILATERAL_SIGMA_RANGE = 0.1
 _TV_BETA_MIN = 1e-3  # end of the continuation of deblurring_adm_aniso.m
 
 
+def _fourier_terms(y: np.ndarray, y_f: np.ndarray, kernel: np.ndarray):
+    """The fixed terms of the deconvolutions' Fourier-domain updates.
+
+    Parameters
+    ----------
+    y : (H, W, C) float64 ndarray
+        Periodic blurred image.
+    y_f : (H, W // 2 + 1, C) complex ndarray
+        Its ``rfft2``.
+    kernel : (k, k) float64 ndarray, k odd
+
+    Returns
+    -------
+    shape : (H, W)
+    num_data : (H, W // 2 + 1, C) complex ndarray
+        ``conj(K) Y``.
+    den_data : (H, W // 2 + 1, 1) float ndarray
+        ``|K|^2``.
+    den_grad : (H, W // 2 + 1, 1) float ndarray
+        ``|D|^2`` (:func:`~dualdeblur.baselines.l0.primitives.diff_denominator`).
+    """
+    shape = y.shape[:2]
+    k_f = otf(kernel, shape)[:, :, None]
+    return shape, np.conj(k_f) * y_f, np.abs(k_f) ** 2, diff_denominator(shape)[:, :, None]
+
+
+def _like_input(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """A periodic ``(H2, W2, C)`` result cropped to ``y``'s ``(H, W)`` and layout, float32."""
+    x = x[: y.shape[0], : y.shape[1]]
+    return (x[:, :, 0] if y.ndim == 2 else x).astype(np.float32)
+
+
 # ----------------------------------------------------------------------------- latent step
 def l0_periodic(
     y: np.ndarray,
@@ -100,11 +130,7 @@ def l0_periodic(
     -------
     (H, W, C) float64 ndarray
     """
-    shape = y.shape[:2]
-    k_f = otf(kernel, shape)[:, :, None]
-    num_data = np.conj(k_f) * y_f
-    den_data = np.abs(k_f) ** 2
-    den_grad = diff_denominator(shape)[:, :, None]
+    shape, num_data, den_data, den_grad = _fourier_terms(y, y_f, kernel)
     x = y.copy()
 
     def gradient_loop(x, beta_pixel, u_f):
@@ -187,27 +213,19 @@ def l0_deconvolve(
     """
     y = check_image(blurred, "blurred")
     k = check_kernel(kernel)
-    lambda_grad = check_positive(lambda_grad, "lambda_grad")
-    lambda_pixel = check_positive(lambda_pixel, "lambda_pixel", allow_zero=True)
-    beta_max = check_positive(beta_max, "beta_max")
+    lambda_grad = check_positive_number(lambda_grad, "lambda_grad")
+    lambda_pixel = check_positive_number(lambda_pixel, "lambda_pixel", allow_zero=True)
+    beta_max = check_positive_number(beta_max, "beta_max")
     if not float(kappa) > 1:
         raise ValueError(f"kappa must be > 1 (penalty growth factor), got {kappa!r}")
-    shape = fast_shape(y.shape, k.shape[0])
-    y_pad = as_channels(wrap_boundary(y, shape))
-    y_f = sfft.rfft2(y_pad, axes=(0, 1))
-    x = l0_periodic(y_pad, y_f, k, lambda_grad, lambda_pixel, beta_max, kappa)
-    x = x[: y.shape[0], : y.shape[1]]
-    return (x[:, :, 0] if y.ndim == 2 else x).astype(np.float32)
+    y_pad, y_f = pad_periodic(y, k.shape[0])
+    return _like_input(l0_periodic(y_pad, y_f, k, lambda_grad, lambda_pixel, beta_max, kappa), y)
 
 
 # ----------------------------------------------------------------------------- final step
 def _tv_l1_periodic(y: np.ndarray, y_f: np.ndarray, kernel: np.ndarray, lam: float) -> np.ndarray:
     """L1-gradient deconvolution of a periodic ``(H, W, C)`` image (``deblurring_adm_aniso.m``)."""
-    shape = y.shape[:2]
-    k_f = otf(kernel, shape)[:, :, None]
-    num_data = np.conj(k_f) * y_f
-    den_data = np.abs(k_f) ** 2
-    den_grad = diff_denominator(shape)[:, :, None]
+    shape, num_data, den_data, den_grad = _fourier_terms(y, y_f, kernel)
     x = y.copy()
     h, v = grad_periodic(x)
     beta = 1.0 / lam
@@ -248,10 +266,9 @@ def tv_l1_deconvolve(blurred, kernel, *, lambda_tv: float = LAMBDA_TV) -> np.nda
     """
     y = check_image(blurred, "blurred")
     k = check_kernel(kernel)
-    lam = check_positive(lambda_tv, "lambda_tv")
-    y_pad = as_channels(wrap_boundary(y, fast_shape(y.shape, k.shape[0])))
-    x = _tv_l1_periodic(y_pad, sfft.rfft2(y_pad, axes=(0, 1)), k, lam)[: y.shape[0], : y.shape[1]]
-    return (x[:, :, 0] if y.ndim == 2 else x).astype(np.float32)
+    lam = check_positive_number(lambda_tv, "lambda_tv")
+    y_pad, y_f = pad_periodic(y, k.shape[0])
+    return _like_input(_tv_l1_periodic(y_pad, y_f, k, lam), y)
 
 
 def final_deconvolve(
@@ -297,11 +314,10 @@ def final_deconvolve(
     """
     y = check_image(blurred, "blurred")
     k = check_kernel(kernel)
-    lam_tv = check_positive(lambda_tv, "lambda_tv")
-    lam_l0 = check_positive(lambda_l0, "lambda_l0")
-    weight_ring = check_positive(weight_ring, "weight_ring", allow_zero=True)
-    y_pad = as_channels(wrap_boundary(y, fast_shape(y.shape, k.shape[0])))
-    y_f = sfft.rfft2(y_pad, axes=(0, 1))
+    lam_tv = check_positive_number(lambda_tv, "lambda_tv")
+    lam_l0 = check_positive_number(lambda_l0, "lambda_l0")
+    weight_ring = check_positive_number(weight_ring, "weight_ring", allow_zero=True)
+    y_pad, y_f = pad_periodic(y, k.shape[0])
     h, w = y.shape[:2]
     i_l = _tv_l1_periodic(y_pad, y_f, k, lam_tv)[:h, :w]
     if weight_ring > 0:
@@ -310,5 +326,4 @@ def final_deconvolve(
         for ch in range(diff.shape[2]):
             filtered = cv2.bilateralFilter(diff[:, :, ch], -1, float(sigma_range), sigma_space)
             i_l[:, :, ch] -= weight_ring * filtered
-    out = np.clip(i_l, 0.0, 1.0).astype(np.float32)
-    return out[:, :, 0] if y.ndim == 2 else out
+    return _like_input(np.clip(i_l, 0.0, 1.0), y)

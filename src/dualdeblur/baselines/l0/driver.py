@@ -17,10 +17,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import fft as sfft
 from scipy import signal
 
 from ...colour import grey
+from ...io import check_positive_number
 from .deconvolution import (
     BETA_MAX,
     KAPPA,
@@ -45,10 +45,8 @@ from .primitives import (
     check_fraction,
     check_image,
     check_kernel_size,
-    check_positive,
     downsample,
-    fast_shape,
-    wrap_boundary,
+    pad_periodic,
 )
 
 __all__ = [
@@ -191,11 +189,11 @@ def l0_blind_deblur(
     t_total = time.perf_counter()
     img = check_image(image)
     ks_full = check_kernel_size(kernel_size, img.shape)
-    lam_g = check_positive(lambda_grad, "lambda_grad")
-    lam_p = check_positive(lambda_pixel, "lambda_pixel", allow_zero=True)
-    decay = check_positive(lambda_decay, "lambda_decay")
-    floor = check_positive(lambda_floor, "lambda_floor", allow_zero=True)
-    gamma = check_positive(gamma, "gamma")
+    lam_g = check_positive_number(lambda_grad, "lambda_grad")
+    lam_p = check_positive_number(lambda_pixel, "lambda_pixel", allow_zero=True)
+    decay = check_positive_number(lambda_decay, "lambda_decay")
+    floor = check_positive_number(lambda_floor, "lambda_floor", allow_zero=True)
+    gamma = check_positive_number(gamma, "gamma")
     if isinstance(iterations, bool) or not isinstance(iterations, int | np.integer):
         raise TypeError(f"iterations must be an int, got {type(iterations).__name__}")
     if iterations < 1:
@@ -223,8 +221,7 @@ def l0_blind_deblur(
         if kernel.shape[0] != ks:
             kernel = resize_kernel(kernel, 1.0, ks)
         t = time.perf_counter()
-        y_pad = wrap_boundary(y, fast_shape(y.shape, ks))[:, :, None]
-        y_f = sfft.rfft2(y_pad, axes=(0, 1))
+        y_pad, y_f = pad_periodic(y, ks)
         timings["pad"] += time.perf_counter() - t
         for it in range(1, iterations + 1):
             t = time.perf_counter()

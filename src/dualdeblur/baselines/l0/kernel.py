@@ -20,7 +20,8 @@ import numpy as np
 from scipy import fft as sfft
 from scipy import ndimage
 
-from .primitives import check_fraction, check_kernel, check_kernel_size, check_positive, fast_shape
+from ...io import check_positive_number
+from .primitives import check_fraction, check_kernel, check_kernel_size, fast_shape
 
 __all__ = [
     "CG_ITERATIONS",
@@ -186,7 +187,7 @@ def estimate_kernel(
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
         raise ValueError("latent or blurred contains NaN or infinite values")
     ks = check_kernel_size(kernel_size, x.shape)
-    gamma = check_positive(gamma, "gamma")
+    gamma = check_positive_number(gamma, "gamma")
     if solver not in ("fft", "cg"):
         raise ValueError(f"solver must be 'fft' or 'cg', got {solver!r}")
     shape = fast_shape((x.shape[0] - 1, x.shape[1] - 1), ks)

@@ -16,8 +16,6 @@ Conventions
 
 from __future__ import annotations
 
-import math
-
 import cv2
 import numpy as np
 from scipy import fft as sfft
@@ -30,13 +28,13 @@ __all__ = [
     "check_image",
     "check_kernel",
     "check_kernel_size",
-    "check_positive",
     "diff_denominator",
     "downsample",
     "fast_shape",
     "grad_adjoint_periodic",
     "grad_periodic",
     "otf",
+    "pad_periodic",
     "wrap_boundary",
 ]
 
@@ -139,33 +137,6 @@ def check_kernel(kernel) -> np.ndarray:
     if not np.all(np.isfinite(k)):
         raise ValueError("kernel contains NaN or infinite values")
     return k
-
-
-def check_positive(value, name: str, *, allow_zero: bool = False) -> float:
-    """``value`` as a float that is finite and > 0 (>= 0 with ``allow_zero``).
-
-    Parameters
-    ----------
-    value : float
-    name : str
-        Name used in the error message.
-    allow_zero : bool
-        Accept 0.
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ValueError
-        Otherwise, naming ``name`` and the bound.
-    """
-    v = float(value)
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ValueError(f"{name} must be finite and {bound}, got {value!r}")
-    return v
 
 
 def check_fraction(value, name: str) -> float:
@@ -347,6 +318,27 @@ def wrap_boundary(image, shape) -> np.ndarray:
         for ch in range(chans.shape[2]):
             out[unknown, ch] = solve(rhs[:, ch])
     return out[:, :, 0] if img.ndim == 2 else out
+
+
+def pad_periodic(image, kernel_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """An image padded for deconvolution by a ``kernel_size`` kernel, and its spectrum.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) float ndarray
+    kernel_size : int, pixels
+        Side ``k`` of the kernel.
+
+    Returns
+    -------
+    y : (H2, W2, C) float64 ndarray
+        ``image`` padded by :func:`wrap_boundary` to :func:`fast_shape` ``(H + k - 1,
+        W + k - 1)`` (``C = 1`` for a grey image), in its top-left corner.
+    y_f : (H2, W2 // 2 + 1, C) complex128 ndarray
+        ``scipy.fft.rfft2(y, axes=(0, 1))``.
+    """
+    y = as_channels(wrap_boundary(image, fast_shape(np.shape(image), kernel_size)))
+    return y, sfft.rfft2(y, axes=(0, 1))
 
 
 def downsample(img: np.ndarray, ratio: float) -> np.ndarray:

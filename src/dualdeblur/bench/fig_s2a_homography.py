@@ -5,22 +5,22 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from ..camera import LENSES
 from ..geometry import homography, lens_cor, map_pixels
+from ..io import output_folder
+from ..report import finish_figure, pyplot
 from ..synth import DEFAULT_COR, make_rig
 from ..trajectory import scale_to_blur, shake_trajectory
-from ._output import output_folder, pyplot, save_png, write_csv
+from ._output import write_csv
 from .spec import (
-    DEFAULT_SIZE,
-    QUICK_SIZE,
     blur_for_size,
     check_config,
-    check_size,
+    default_size,
+    figure_outputs,
     floats,
     progress_fn,
     write_run,
@@ -41,21 +41,25 @@ def _shake(rig, seed: int, blur_px: float):
     return scale_to_blur(traj, rig.narrow.exposure, rig.narrow, blur_px)
 
 
+def _rotated(K, rotvec, pixels) -> np.ndarray:
+    """(M, 2) where the homography ``K R K^-1`` of rotation vector ``rotvec`` takes ``pixels``."""
+    H = homography(K, np.atleast_2d(rotvec))[0]
+    p = np.c_[pixels, np.ones(len(pixels))] @ H.T
+    return p[:, :2] / p[:, 2:3]
+
+
 def _fit_rotation(K, pixels, target, x0) -> np.ndarray:
     """Rotation vector whose homography ``K R K^-1`` best maps ``pixels`` onto ``target``."""
 
     def resid(r):
-        H = homography(K, r[None])[0]
-        p = np.c_[pixels, np.ones(len(pixels))] @ H.T
-        return (p[:, :2] / p[:, 2:3] - target).ravel()
+        return (_rotated(K, r, pixels) - target).ravel()
 
     return least_squares(resid, x0, method="lm", xtol=1e-14, ftol=1e-14).x
 
 
 def _homography_rms(K, rotvec, pixels, target) -> np.ndarray:
-    H = homography(K, np.atleast_2d(rotvec))[0]
-    p = np.c_[pixels, np.ones(len(pixels))] @ H.T
-    return np.linalg.norm(p[:, :2] / p[:, 2:3] - target, axis=1)
+    """(M,) pixels: how far :func:`_rotated` lands from ``target``, per pixel."""
+    return np.linalg.norm(_rotated(K, rotvec, pixels) - target, axis=1)
 
 
 def homography_error(
@@ -106,7 +110,7 @@ def homography_error(
         ``psf_rms_px`` (RMS over the window's poses, time-weighted, and pixels).
     """
     config = check_config(config)
-    size = check_size((QUICK_SIZE if quick else DEFAULT_SIZE) if size is None else size)
+    size = default_size(size, quick)
     if depths is None:
         depths = HOMOGRAPHY_DEPTHS[::3] + (math.inf,) if quick else HOMOGRAPHY_DEPTHS
     depths = floats(depths, "depths", 1e-3, math.inf)
@@ -182,8 +186,7 @@ def homography_error(
             f"{np.round(rig.cor, 2).tolist()} m, farthest pose of the shake (Eq. 4 itself: 0 px)",
             fontsize=9,
         )
-        fig.tight_layout()
-        save_png(fig, tmp / "homography_error.png")
+        finish_figure(fig, tmp / "homography_error.png")
         write_run(
             tmp,
             "homography",
@@ -197,14 +200,9 @@ def homography_error(
                 "depths_m": depths,
                 "fit_depths_m": fit_depths,
             },
-            t0,
+            time.perf_counter() - t0,
         )
-    out = Path(out_dir)
-    return {
-        "csv": out / "homography_error.csv",
-        "figure": out / "homography_error.png",
-        "rows": rows,
-    }
+    return figure_outputs(out_dir, "homography_error", rows)
 
 
 def lens_label(rig, which: str) -> str:

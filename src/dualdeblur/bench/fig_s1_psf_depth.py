@@ -12,8 +12,10 @@ import numpy as np
 from ..blur import LensBlur
 from ..camera import LENSES
 from ..geometry import lens_cor, map_pixels
+from ..io import output_folder
 from ..metrics import psnr
-from ._output import output_folder, pyplot, save_png, write_csv
+from ..report import finish_figure, pyplot
+from ._output import write_csv
 from .harness import nonblind_deblur
 from .spec import BORDER, Experiment, floats, progress_fn, write_run
 
@@ -164,8 +166,7 @@ def psf_depth(
             f"{scene}, narrow lens, {exp.config}, {exp.size[0]}x{exp.size[1]}",
             fontsize=9,
         )
-        fig.tight_layout()
-        save_png(fig, tmp / "psf_depth_deblur.png")
+        finish_figure(fig, tmp / "psf_depth_deblur.png")
         write_run(
             tmp,
             "psf",
@@ -178,7 +179,7 @@ def psf_depth(
                 "depths_m": depths,
                 "cor": rig.cor,
             },
-            t0,
+            time.perf_counter() - t0,
         )
     out = Path(out_dir)
     return {
@@ -193,7 +194,7 @@ def psf_depth(
 
 def _psf_figure(patches, depths, path, rig, config):
     plt = pyplot()
-    keys = sorted({(k, px, py) for k, px, py, _ in patches}, key=lambda t: (LENSES.index(t[0]),))
+    keys = list(dict.fromkeys((k, px, py) for k, px, py, _ in patches))  # the order measured
     fig, axes = plt.subplots(
         len(keys), len(depths), figsize=(1.7 * len(depths) + 1, 1.8 * len(keys)), squeeze=False
     )
@@ -212,5 +213,4 @@ def _psf_figure(patches, depths, path, rig, config):
         f"Fig. S1(b): PSF against depth, {config}, COR {np.round(rig.cor, 2).tolist()} m",
         fontsize=9,
     )
-    fig.tight_layout()
-    save_png(fig, path)
+    finish_figure(fig, path)

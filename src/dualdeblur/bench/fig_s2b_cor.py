@@ -5,16 +5,17 @@ from __future__ import annotations
 import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
 from ..camera import LENSES
+from ..io import output_folder
 from ..metrics import psnr
 from ..pipeline import deblur
-from ._output import nanmean, output_folder, pyplot, save_png, write_csv
+from ..report import finish_figure, pyplot
+from ._output import nanmean, write_csv
 from .harness import nonblind_deblur
-from .spec import BORDER, Experiment, floats, progress_fn, write_run
+from .spec import BORDER, Experiment, elapsed, figure_outputs, floats, progress_fn, write_run
 
 __all__ = ["AXES", "COR_OFFSETS_CM", "cor_sensitivity"]
 
@@ -103,7 +104,7 @@ def cor_sensitivity(
                     rows.append((sc, "non-blind", case, off, k, "psnr", v))
                 say(
                     f"{sc} non-blind COR {case} {off:+.1f} cm: {time.perf_counter() - t:.1f} s "
-                    f"(elapsed {time.perf_counter() - t0:.0f} s)"
+                    + elapsed(t0)
                 )
                 if blind:
                     t = time.perf_counter()
@@ -116,7 +117,7 @@ def cor_sensitivity(
                         rows.append((sc, "blind", case, off, k, "psnr", v))
                     say(
                         f"{sc} blind COR {case} {off:+.1f} cm: {time.perf_counter() - t:.1f} s "
-                        f"(elapsed {time.perf_counter() - t0:.0f} s)"
+                        + elapsed(t0)
                     )
         cols = ("scene", "mode", "case", "offset_cm", "lens", "metric", "value")
         write_csv(tmp / "cor_sensitivity.csv", cols, rows)
@@ -153,17 +154,11 @@ def cor_sensitivity(
         )
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
-        fig.tight_layout()
-        save_png(fig, tmp / "cor_sensitivity.png")
+        finish_figure(fig, tmp / "cor_sensitivity.png")
         write_run(
             tmp,
             "cor",
             {**exp.record(), "axis": axis, "offsets_cm": offsets, "blind": blind},
-            t0,
+            time.perf_counter() - t0,
         )
-    out = Path(out_dir)
-    return {
-        "csv": out / "cor_sensitivity.csv",
-        "figure": out / "cor_sensitivity.png",
-        "rows": rows,
-    }
+    return figure_outputs(out_dir, "cor_sensitivity", rows)

@@ -1,4 +1,4 @@
-"""Tests of dualdeblur.bench.depth_noise (Fig. S2(d), quick mode)."""
+"""Tests of dualdeblur.bench.fig_s2d_depth_noise (Fig. S2(d), quick mode)."""
 
 import csv
 

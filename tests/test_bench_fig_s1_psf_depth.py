@@ -1,4 +1,4 @@
-"""Tests of dualdeblur.bench.psf_depth (Fig. S1, quick mode)."""
+"""Tests of dualdeblur.bench.fig_s1_psf_depth (Fig. S1, quick mode)."""
 
 import csv
 import json

@@ -5,14 +5,15 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 
 from ..camera import LENSES
-from ._output import nanmean, output_folder, pyplot, save_png, write_csv
-from .harness import METHODS, run_methods, score
-from .spec import Experiment, floats, progress_fn, write_run
+from ..io import output_folder
+from ..report import finish_figure, pyplot
+from ._output import nanmean, write_csv
+from .harness import METHODS, check_methods, run_methods, score
+from .spec import Experiment, elapsed, figure_outputs, floats, progress_fn, write_run
 
 __all__ = ["NOISE_SIGMAS", "image_noise"]
 
@@ -62,10 +63,7 @@ def image_noise(
     if sigmas is None:
         sigmas = (0.0, 5.0) if quick else NOISE_SIGMAS
     sigmas = floats(sigmas, "sigmas", 0.0, 255.0)
-    for m in methods:
-        if m not in METHODS:
-            raise ValueError(f"unknown method {m!r}; expected one of {', '.join(METHODS)}")
-    fns = {m: METHODS[m] for m in methods}
+    fns = {m: METHODS[m] for m in check_methods(methods)}
     say = progress_fn(progress)
     settings = exp.settings()
     rows = []
@@ -87,10 +85,7 @@ def image_noise(
                     est = run_methods(cap, {name: fn}, settings=settings)[name]
                     for (lens, metric), v in score(cap, est).items():
                         rows.append((sc, sigma, name, lens, metric, v))
-                    say(
-                        f"{sc} sigma {sigma:g} {name}: {est.seconds:.1f} s "
-                        f"(elapsed {time.perf_counter() - t0:.0f} s)"
-                    )
+                    say(f"{sc} sigma {sigma:g} {name}: {est.seconds:.1f} s {elapsed(t0)}")
         cols = ("scene", "sigma_255", "method", "lens", "metric", "value")
         write_csv(tmp / "image_noise.csv", cols, rows)
         plt = pyplot()
@@ -125,8 +120,7 @@ def image_noise(
             "oracle non-blind",
             fontsize=10,
         )
-        fig.tight_layout()
-        save_png(fig, tmp / "image_noise.png")
-        write_run(tmp, "noise", {**exp.record(), "sigmas_255": sigmas, "methods": list(fns)}, t0)
-    out = Path(out_dir)
-    return {"csv": out / "image_noise.csv", "figure": out / "image_noise.png", "rows": rows}
+        finish_figure(fig, tmp / "image_noise.png")
+        fields = {**exp.record(), "sigmas_255": sigmas, "methods": list(fns)}
+        write_run(tmp, "noise", fields, time.perf_counter() - t0)
+    return figure_outputs(out_dir, "image_noise", rows)

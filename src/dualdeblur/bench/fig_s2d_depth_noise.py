@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
 from ..camera import LENSES
+from ..io import output_folder
 from ..metrics import bad_pixel_ratio, depth_rmse, psnr
+from ..report import finish_figure, pyplot
 from ..solve.depth import DEFAULT_DEPTH_BOUNDS
-from ._output import nanmean, output_folder, pyplot, save_png, write_csv
+from ._output import nanmean, write_csv
 from .harness import nonblind_deblur
-from .spec import BORDER, Experiment, floats, progress_fn, write_run
+from .spec import BORDER, Experiment, elapsed, figure_outputs, floats, progress_fn, write_run
 
 __all__ = ["DEPTH_NOISE_LEVELS", "DEPTH_NOISE_TRIALS", "depth_noise", "noisy_depth"]
 
@@ -129,8 +130,7 @@ def depth_noise(
                             ]
                     say(
                         f"{sc} depth noise {100 * level:.0f} % trial {trial}: "
-                        f"{time.perf_counter() - tt:.1f} s "
-                        f"(elapsed {time.perf_counter() - t0:.0f} s)"
+                        f"{time.perf_counter() - tt:.1f} s {elapsed(t0)}"
                     )
         cols = ("scene", "level_pct", "trial", "lens", "metric", "value")
         write_csv(tmp / "depth_noise.csv", cols, rows)
@@ -171,8 +171,7 @@ def depth_noise(
             f"{trials} trial(s)",
             fontsize=10,
         )
-        fig.tight_layout()
-        save_png(fig, tmp / "depth_noise.png")
-        write_run(tmp, "depth-noise", {**exp.record(), "levels": levels, "trials": trials}, t0)
-    out = Path(out_dir)
-    return {"csv": out / "depth_noise.csv", "figure": out / "depth_noise.png", "rows": rows}
+        finish_figure(fig, tmp / "depth_noise.png")
+        fields = {**exp.record(), "levels": levels, "trials": trials}
+        write_run(tmp, "depth-noise", fields, time.perf_counter() - t0)
+    return figure_outputs(out_dir, "depth_noise", rows)

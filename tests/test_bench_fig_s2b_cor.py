@@ -1,4 +1,4 @@
-"""Tests of dualdeblur.bench.cor_sensitivity (Fig. S2(b), quick mode)."""
+"""Tests of dualdeblur.bench.fig_s2b_cor (Fig. S2(b), quick mode)."""
 
 import csv
 import json

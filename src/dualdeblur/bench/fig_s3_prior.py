@@ -6,16 +6,16 @@ import math
 import time
 from collections import defaultdict
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 
 from ..camera import LENSES
+from ..io import output_folder
 from ..poses import grid_steps
-from ..report import mdf_image
-from ._output import output_folder, pyplot, save_png, write_csv
+from ..report import finish_figure, mdf_image, pyplot
+from ._output import write_csv
 from .harness import METHODS, run_methods, score
-from .spec import Experiment, progress_fn, write_run
+from .spec import Experiment, elapsed, figure_outputs, progress_fn, write_run
 
 __all__ = ["PRIOR_VARIANTS", "mdf_errors", "prior_effect"]
 
@@ -115,14 +115,13 @@ def prior_effect(
                     rows.append((sc, v, lens, metric, val))
                 if sc == first:
                     shown[v] = est
-                say(f"{sc} {v}: {est.seconds:.1f} s (elapsed {time.perf_counter() - t0:.0f} s)")
+                say(f"{sc} {v}: {est.seconds:.1f} s {elapsed(t0)}")
             if sc == first:
                 shown["_capture"] = cap
         write_csv(tmp / "prior_effect.csv", ("scene", "variant", "lens", "metric", "value"), rows)
         _prior_figure(shown, tmp / "prior_effect.png", rows, first)
-        write_run(tmp, "prior", exp.record(), t0)
-    out = Path(out_dir)
-    return {"csv": out / "prior_effect.csv", "figure": out / "prior_effect.png", "rows": rows}
+        write_run(tmp, "prior", exp.record(), time.perf_counter() - t0)
+    return figure_outputs(out_dir, "prior_effect", rows)
 
 
 def _prior_figure(shown, path, rows, scene):
@@ -181,5 +180,4 @@ def _prior_figure(shown, path, rows, scene):
         f"drift: {drift}",
         fontsize=10,
     )
-    fig.tight_layout()
-    save_png(fig, path)
+    finish_figure(fig, path)

@@ -1,4 +1,4 @@
-"""Tests of dualdeblur.bench.prior_effect (Fig. S3, quick mode) and its MDF errors."""
+"""Tests of dualdeblur.bench.fig_s3_prior (Fig. S3, quick mode) and its MDF errors."""
 
 import csv
 

@@ -1,11 +1,11 @@
-"""Tests of dualdeblur.bench.homography_error (Fig. S2(a), quick mode)."""
+"""Tests of dualdeblur.bench.fig_s2a_homography (Fig. S2(a), quick mode)."""
 
 import csv
 
 import pytest
 
 from dualdeblur.bench import homography_error
-from dualdeblur.bench.homography_error import lens_label
+from dualdeblur.bench.fig_s2a_homography import lens_label
 from dualdeblur.synth import make_rig
 
 

@@ -1,4 +1,4 @@
-"""Tests of dualdeblur.bench.image_noise (Fig. S2(c), quick mode)."""
+"""Tests of dualdeblur.bench.fig_s2c_image_noise (Fig. S2(c), quick mode)."""
 
 import csv
 
