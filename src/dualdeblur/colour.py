@@ -2,8 +2,11 @@
 
 Conventions
 -----------
-* Images are float32 in ``[0, 1]``, ``(H, W)`` grey or ``(H, W, 3)`` RGB
-  (DESIGN.md §5); :func:`as_float_image` is the one place that converts.
+* Images are :data:`DTYPE` (float32) in ``[0, 1]``, ``(H, W)`` grey or
+  ``(H, W, 3)`` RGB (DESIGN.md §5); depth maps float32 metres. Inputs are
+  converted where they enter (:func:`dualdeblur.io.read_image`,
+  :func:`dualdeblur.pipeline.deblur`, :func:`dualdeblur.synth.simulate`);
+  solvers that need it accumulate in float64 and return float32.
 * The grey image is the **mean of the three channels**. The blur model acts on
   each channel alike and the data term sums over them, so the mean is the grey
   image whose blur is the mean of the channels' blurs; the solver steps, the
@@ -15,15 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["DTYPE", "as_float_image", "grey"]
+__all__ = ["DTYPE", "grey"]
 
 #: The dtype of every image and depth map the package computes with.
 DTYPE = np.float32
-
-
-def as_float_image(image) -> np.ndarray:
-    """``image`` as a :data:`DTYPE` array (no copy when it already is one)."""
-    return np.asarray(image, dtype=DTYPE)
 
 
 def grey(image) -> np.ndarray:
