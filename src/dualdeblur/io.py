@@ -31,6 +31,7 @@ __all__ = [
     "atomic_file",
     "check_positive_number",
     "commit_output",
+    "image_bit_depth",
     "output_folder",
     "prepare_output",
     "read_depth",
@@ -190,6 +191,22 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
         f"{str(p)!r}: expected 8-bit, 16-bit or float pixels, got {arr.dtype}; "
         "re-save it as 8- or 16-bit PNG"
     )
+
+
+def image_bit_depth(path: str | os.PathLike) -> int:
+    """The bit depth to write a result of the image file ``path`` in: 16 or 8.
+
+    Returns
+    -------
+    int
+        16 for a file of 16-bit pixels, else 8 (8-bit and float files).
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        As :func:`read_image`.
+    """
+    return 16 if _imread(path)[1].dtype == np.uint16 else 8
 
 
 def read_depth(path: str | os.PathLike) -> np.ndarray:

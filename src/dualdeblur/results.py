@@ -1,6 +1,11 @@
-"""Result folders of ``dualdeblur deblur``: write (whole or not at all) and read back.
+"""Result folders of ``dualdeblur deblur``: read its inputs, deblur, write (whole or not at
+all) and read back.
 
-Layout::
+A capture folder holds :data:`CAPTURE_FILES`; :func:`read_pair` reads them (or
+any three files) and :func:`deblur_pair` deblurs the pair into a result folder,
+as ``dualdeblur deblur`` and ``dualdeblur batch`` do.
+
+Layout of a result folder::
 
     narrow.png, wide.png          deblurred images (the input's bit depth)
     depth_narrow.npy, depth_wide.npy   float32 metres
@@ -9,24 +14,163 @@ Layout::
     poses.npy                     (N, 3) rotation vectors of the pose grid (radians)
     mdf_narrow.npy, mdf_wide.npy  (N,) MDFs on those poses
     result.json                   COR, settings, per-stage timings, history, version,
-                                  depth check (``depth_trusted``, ``depth_misregistration_px``)
+                                  depth check (``depth_trusted``, ``depth_misregistration_px``),
+                                  inputs (the three files read)
     report.png                    blurred vs deblurred crops, MDFs, depth
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ._version import __version__
-from .camera import LENSES
-from .io import output_folder, read_image, write_image
-from .pipeline import Result, settings_dict
+from .camera import LENSES, Rig, RigError, read_rig
+from .io import image_bit_depth, output_folder, prepare_output, read_image, write_image
+from .pipeline import Result, Settings, deblur, settings_dict
 from .report import depth_preview, plot_result
 
-__all__ = ["read_result", "write_result"]
+__all__ = [
+    "CAPTURE_FILES",
+    "BlurredPair",
+    "capture_files",
+    "deblur_pair",
+    "read_pair",
+    "read_result",
+    "write_result",
+]
+
+#: The files of a capture folder (narrow image, wide image, rig), as ``dualdeblur synth``
+#: writes them.
+CAPTURE_FILES = ("narrow.png", "wide.png", "rig.toml")
+
+
+@dataclass(frozen=True)
+class BlurredPair:
+    """A blurred dual-lens pair read from its files, ready to deblur.
+
+    Attributes
+    ----------
+    narrow, wide : (H, W, 3) float32 ndarray in [0, 1], RGB
+        The blurred images (a grey file is repeated in three channels); each
+        has its lens's size in ``rig``.
+    rig : Rig
+        As the rig file says (its COR is where DL-BMD starts).
+    paths : tuple of 3 Path
+        The narrow image, wide image and rig files read.
+    bit_depth : {8, 16}
+        The narrow file's: the deblurred PNGs are written in it.
+    """
+
+    narrow: np.ndarray
+    wide: np.ndarray
+    rig: Rig
+    paths: tuple[Path, Path, Path]
+    bit_depth: int
+
+
+def capture_files(folder) -> tuple[Path, Path, Path]:
+    """The narrow image, wide image and rig file of the capture folder ``folder``.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``folder`` is not a folder (the files themselves are checked by
+        :func:`read_pair`).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{folder}: no such capture folder")
+    return tuple(folder / name for name in CAPTURE_FILES)
+
+
+def read_pair(narrow, wide, rig) -> BlurredPair:
+    """Read a blurred pair: the narrow and wide image files and the rig file.
+
+    Parameters
+    ----------
+    narrow, wide : str or Path
+        8- or 16-bit PNG / TIFF / JPEG, RGB or grey.
+    rig : str or Path
+        A rig TOML file (:func:`dualdeblur.camera.read_rig`).
+
+    Returns
+    -------
+    BlurredPair
+
+    Raises
+    ------
+    FileNotFoundError, ValueError
+        A file that is missing or cannot be read (:func:`dualdeblur.io.read_image`).
+    RigError
+        An invalid rig file, or an image whose size is not its lens's in the rig
+        (the message names both files and both sizes).
+    """
+    paths = (Path(narrow), Path(wide), Path(rig))
+    the_rig = read_rig(paths[2])
+    imgs = []
+    for which, path in zip(LENSES, paths[:2], strict=True):
+        img = read_image(path)
+        if img.ndim == 2:
+            img = np.repeat(img[..., None], 3, axis=2)
+        lens = the_rig.lens(which)
+        if img.shape[:2] != lens.shape:
+            raise RigError(
+                f"{path} is {img.shape[1]}x{img.shape[0]} but {paths[2]} says the "
+                f"{which} lens is {lens.width}x{lens.height}; fix the rig or the image"
+            )
+        imgs.append(img)
+    return BlurredPair(imgs[0], imgs[1], the_rig, paths, image_bit_depth(paths[0]))
+
+
+def deblur_pair(
+    pair: BlurredPair,
+    out,
+    *,
+    settings: Settings | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Result:
+    """Deblur ``pair`` with DL-BMD and write the result folder ``out``.
+
+    What ``dualdeblur deblur`` does: :func:`dualdeblur.pipeline.deblur`, then
+    :func:`write_result` with the blurred pair (for the report figure), the
+    input's bit depth and the input files in ``result.json`` (``"inputs"``).
+
+    Parameters
+    ----------
+    pair : BlurredPair
+        From :func:`read_pair`.
+    out : str or Path
+        The result folder: it must not exist, or be empty (checked before any work);
+        its parent folder must exist.
+    settings : Settings, optional
+    progress : callable(str), optional
+        As :func:`dualdeblur.pipeline.deblur`'s.
+
+    Returns
+    -------
+    Result
+        What was written.
+
+    Raises
+    ------
+    FileExistsError, FileNotFoundError
+        ``out`` exists and is not an empty folder, or its parent is missing.
+    """
+    prepare_output(out).rmdir()  # refuse an existing output before any work
+    res = deblur(pair.narrow, pair.wide, pair.rig, settings=settings, progress=progress)
+    write_result(
+        res,
+        out,
+        blurred={"narrow": pair.narrow, "wide": pair.wide},
+        bit_depth=pair.bit_depth,
+        meta={"inputs": [str(p) for p in pair.paths]},
+    )
+    return res
 
 
 def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta=None) -> Path:

@@ -1,10 +1,11 @@
-"""The ``dualdeblur`` command: ``synth | psf | deblur | evaluate | demo | bench``.
+"""The ``dualdeblur`` command: ``synth | psf | deblur | batch | evaluate | demo | bench``.
 
 Every command checks its input before it writes anything, writes its output
 whole or not at all, never overwrites, and on bad input prints one line
 ``dualdeblur <command>: error: ...`` and exits with status 2
 (:data:`EXIT_USAGE`). Each sub-command is a module of this package with
-``add_parser(subparsers)`` and ``run(args)``.
+``add_parser(subparsers)`` and ``run(args)``. ``batch`` needs Dask, an optional
+dependency: without it, only ``dualdeblur batch`` fails (with how to install it).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import argparse
 
 from .._version import __version__
 from ..allocator import tune_allocator
-from . import deblur, demo, evaluate, psf, synth
+from . import batch, deblur, demo, evaluate, psf, synth
 from ._common import EXIT_USAGE, CLIError, run_command
 from .bench import add_parser as add_bench_parser
 
@@ -30,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"dualdeblur {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for module in (synth, psf, deblur, evaluate, demo):
+    for module in (synth, psf, deblur, batch, evaluate, demo):
         module.add_parser(sub)
     add_bench_parser(sub)
     return parser

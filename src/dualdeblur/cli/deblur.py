@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from ..camera import LENSES, Rig, read_rig
-from ..io import read_image
-from ..pipeline import Settings, deblur
-from ..results import write_result
+from ..pipeline import Settings
+from ..results import BlurredPair, capture_files, deblur_pair, read_pair
 from ._common import (
     CLIError,
     DefaultsFormatter,
@@ -22,10 +20,64 @@ from ._common import (
     warn,
 )
 
-__all__ = ["add_parser", "depth_warning", "run"]
+__all__ = ["add_parser", "add_settings_arguments", "depth_warning", "run", "settings_from_args"]
 
 #: The defaults of the options, from the library's.
 _DEFAULTS = Settings()
+
+
+def add_settings_arguments(parser) -> None:
+    """Add the options of the deblurring settings (``dualdeblur deblur`` and ``batch``).
+
+    ``--scales``, ``--iterations``, ``--final-iterations``, ``--max-blur-px``
+    and ``--seed``, with the library's defaults; :func:`settings_from_args`
+    reads them back.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser or argument group
+    """
+    parser.add_argument(
+        "--scales", type=int, default=_DEFAULTS.n_scales, metavar="N", help="number of scales"
+    )
+    parser.add_argument(
+        "--iterations",
+        type=int,
+        default=_DEFAULTS.iterations,
+        metavar="N",
+        help="alternations per scale",
+    )
+    parser.add_argument(
+        "--final-iterations",
+        type=int,
+        metavar="N",
+        help="alternations at the finest scale (default: --iterations); fewer is faster",
+    )
+    parser.add_argument(
+        "--max-blur-px",
+        type=float,
+        default=_DEFAULTS.max_blur_px,
+        metavar="PX",
+        help="largest blur the pose grid covers, pixels on the longer lens",
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=_DEFAULTS.seed,
+        metavar="N",
+        help="seed of the MDF step's pixel subsampling; the same seed gives the same result",
+    )
+
+
+def settings_from_args(args: argparse.Namespace) -> Settings:
+    """The :class:`~dualdeblur.pipeline.Settings` of the :func:`add_settings_arguments` options."""
+    return Settings(
+        n_scales=args.scales,
+        iterations=args.iterations,
+        final_iterations=args.final_iterations,
+        max_blur_px=args.max_blur_px,
+        seed=args.seed,
+    )
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -58,29 +110,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--wide", type=Path, metavar="PNG", help="blurred wide image")
     p.add_argument("--rig", type=Path, metavar="TOML", help="rig TOML (see dualdeblur.camera)")
     add_output_argument(p, "result folder to create (must not exist, or be empty)", metavar="OUT")
-    p.add_argument(
-        "--scales", type=int, default=_DEFAULTS.n_scales, metavar="N", help="number of scales"
-    )
-    p.add_argument(
-        "--iterations",
-        type=int,
-        default=_DEFAULTS.iterations,
-        metavar="N",
-        help="alternations per scale",
-    )
-    p.add_argument(
-        "--final-iterations",
-        type=int,
-        metavar="N",
-        help="alternations at the finest scale (default: --iterations); fewer is faster",
-    )
-    p.add_argument(
-        "--max-blur-px",
-        type=float,
-        default=_DEFAULTS.max_blur_px,
-        metavar="PX",
-        help="largest blur the pose grid covers, pixels on the longer lens",
-    )
+    add_settings_arguments(p)
     p.add_argument(
         "--cor",
         type=float,
@@ -88,53 +118,30 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         metavar=("X", "Y", "Z"),
         help="the fixed COR, metres, wide-lens frame (default: the rig file's)",
     )
-    p.add_argument(
-        "--seed",
-        type=int,
-        default=_DEFAULTS.seed,
-        metavar="N",
-        help="seed of the MDF step's pixel subsampling; the same seed gives the same result",
-    )
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
     return p
 
 
-def _read_pair(args) -> tuple[np.ndarray, np.ndarray, Rig, list[str], int]:
-    """The blurred narrow and wide images (RGB), the rig, the input paths and the bit depth."""
+def _read_pair(args) -> BlurredPair:
+    """The blurred pair of CAPTURE_DIR or of --narrow/--wide/--rig."""
     if args.capture is not None:
         if args.narrow or args.wide or args.rig:
             raise CLIError("give CAPTURE_DIR or --narrow/--wide/--rig, not both")
-        if not args.capture.is_dir():
-            raise CLIError(f"{args.capture}: no such capture folder")
-        paths = (args.capture / "narrow.png", args.capture / "wide.png", args.capture / "rig.toml")
-    else:
-        missing = [
-            n
-            for n, v in (("--narrow", args.narrow), ("--wide", args.wide), ("--rig", args.rig))
-            if v is None
-        ]
-        if missing:
-            raise CLIError(f"no capture: give CAPTURE_DIR, or {', '.join(missing)}")
-        paths = (args.narrow, args.wide, args.rig)
-    rig = read_rig(paths[2])
-    imgs = []
-    for which, path in zip(LENSES, paths[:2], strict=True):
-        img = read_image(path)
-        if img.ndim == 2:
-            img = np.repeat(img[..., None], 3, axis=2)
-        lens = rig.lens(which)
-        if img.shape[:2] != lens.shape:
-            raise CLIError(
-                f"{path} is {img.shape[1]}x{img.shape[0]} but {paths[2]} says the "
-                f"{which} lens is {lens.width}x{lens.height}; fix the rig or the image"
-            )
-        imgs.append(img)
-    depth = 16 if cv2.imread(str(paths[0]), cv2.IMREAD_UNCHANGED).dtype == np.uint16 else 8
-    return imgs[0], imgs[1], rig, [str(p) for p in paths], depth
+        return read_pair(*capture_files(args.capture))
+    missing = [
+        n
+        for n, v in (("--narrow", args.narrow), ("--wide", args.wide), ("--rig", args.rig))
+        if v is None
+    ]
+    if missing:
+        raise CLIError(f"no capture: give CAPTURE_DIR, or {', '.join(missing)}")
+    return read_pair(args.narrow, args.wide, args.rig)
 
 
-def depth_warning(misregistration_px: float) -> str:
+def depth_warning(
+    misregistration_px: float, *, command: str = "deblur", capture: str | None = None
+) -> str:
     """The warning of ``dualdeblur deblur`` for a depth map it cannot vouch for.
 
     Parameters
@@ -142,43 +149,36 @@ def depth_warning(misregistration_px: float) -> str:
     misregistration_px : float
         The views' offset across the baseline, pixels of the full-size narrow
         view (:attr:`dualdeblur.pipeline.Result.depth_misregistration_px`).
+    command : str
+        The sub-command that warns (its name starts the line).
+    capture : str, optional
+        The capture the warning is about, named after ``warning:`` (``batch``).
     """
+    about = f"{capture}: " if capture else ""
     return (
-        f"dualdeblur deblur: warning: the deblurred views are {abs(misregistration_px):.1f} px "
-        "apart across the baseline, where a stereo pair agrees: they sit at different camera "
-        "poses (unequal exposure windows do this: each view sits at the mean pose of its own "
-        "window), and the part of that offset along the baseline is read as disparity, so "
-        "the depth maps may be wrong. Check the exposure windows and the baseline in the rig "
-        "file."
+        f"dualdeblur {command}: warning: {about}the deblurred views are "
+        f"{abs(misregistration_px):.1f} px apart across the baseline, where a stereo pair "
+        "agrees: they sit at different camera poses (unequal exposure windows do this: each "
+        "view sits at the mean pose of its own window), and the part of that offset along "
+        "the baseline is read as disparity, so the depth maps may be wrong. Check the "
+        "exposure windows and the baseline in the rig file."
     )
 
 
 def run(args: argparse.Namespace) -> int:
     """Deblur the capture of ``args`` and write the result folder; returns 0."""
     check_new_output(args.output)  # refuse an existing output before any work
-    narrow, wide, rig, paths, bit_depth = _read_pair(args)
+    pair = _read_pair(args)
     if args.cor is not None:
-        rig = rig.with_cor(args.cor)
-    settings = Settings(
-        n_scales=args.scales,
-        iterations=args.iterations,
-        final_iterations=args.final_iterations,
-        max_blur_px=args.max_blur_px,
-        seed=args.seed,
-    )
+        pair = replace(pair, rig=pair.rig.with_cor(args.cor))
+    settings = settings_from_args(args)
+    rig = pair.rig
     log(
         args,
-        f"deblur: {paths[0]} + {paths[1]}, {rig.narrow.width}x{rig.narrow.height}, "
+        f"deblur: {pair.paths[0]} + {pair.paths[1]}, {rig.narrow.width}x{rig.narrow.height}, "
         f"{settings.n_scales} scales x {settings.iterations} iterations",
     )
-    res = deblur(narrow, wide, rig, settings=settings, progress=progress(args, "deblur"))
-    write_result(
-        res,
-        args.output,
-        blurred={"narrow": narrow, "wide": wide},
-        bit_depth=bit_depth,
-        meta={"inputs": paths},
-    )
+    res = deblur_pair(pair, args.output, settings=settings, progress=progress(args, "deblur"))
     if not res.depth_trusted:
         warn(depth_warning(res.depth_misregistration_px))
     t = res.timings
