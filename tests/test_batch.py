@@ -322,7 +322,7 @@ def test_the_settings_options_are_deblurs():
 
 
 def test_without_dask_the_command_says_how_to_install_it(monkeypatch, tmp_path, capsys):
-    monkeypatch.setattr("dualdeblur.cli.batch.batch", None)
+    monkeypatch.setattr("dualdeblur.cli.batch._batch_module", lambda: None)
     rc, _, err = run(["batch", str(tmp_path), "-o", str(tmp_path / "out")], capsys)
     assert rc == 2 and err == NEEDS_DASK + "\n"
     assert NEEDS_DASK == "dualdeblur batch needs Dask: pip install 'dualdeblur[dask]'"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib
 import sys
 from pathlib import Path
 
@@ -21,13 +22,6 @@ from ._common import (
     warn,
 )
 from .deblur import add_settings_arguments, depth_warning, settings_from_args
-
-try:
-    import dask.distributed
-except ImportError:  # dualdeblur.batch needs it; the rest of the command does not
-    batch = None
-else:
-    from .. import batch
 
 __all__ = ["EXIT_FAILED", "NEEDS_DASK", "add_parser", "run"]
 
@@ -92,18 +86,33 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _client(address: str | None):
+def _batch_module():
+    """:mod:`dualdeblur.batch`, or ``None`` when Dask is not installed.
+
+    Loaded when the command runs, not with the CLI: Dask takes about a second
+    to import, which the other sub-commands should not pay.
+    """
+    try:
+        return importlib.import_module("dualdeblur.batch")
+    except ImportError as exc:
+        if (exc.name or "").split(".")[0] in ("dask", "distributed"):
+            return None
+        raise
+
+
+def _client(batch, address: str | None):
     """A context with the ``Client`` of ``address``, or ``None`` (a local cluster)."""
     if address is None:
         return contextlib.nullcontext(None)
     try:
-        return dask.distributed.Client(address, timeout=_CONNECT_TIMEOUT_S)
+        return batch.Client(address, timeout=_CONNECT_TIMEOUT_S)
     except OSError as exc:
         raise CLIError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
 
 
 def run(args: argparse.Namespace) -> int:
     """Deblur the captures of ``args`` into ``args.output``; 0, or 1 if a capture failed."""
+    batch = _batch_module()
     if batch is None:
         print(NEEDS_DASK, file=sys.stderr)
         return EXIT_USAGE
@@ -136,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
             )
 
     try:
-        with _client(args.scheduler) as client:
+        with _client(batch, args.scheduler) as client:
             rep = batch.run_batch(
                 captures,
                 args.output,
