@@ -3,7 +3,8 @@
 The capture is the motorcycle scene, narrow-wide, ``--blur-px`` (30) px of
 largest blur on the narrow lens, seed 0 (``make_capture``); the bundled scene
 is enlarged (bicubic, nearest for depth) by the smallest whole factor that the
-simulator accepts for the view size (4 for 1280x720). Every run is a
+simulator accepts for the view size (4 for 1280x720; ``make_capture(...,
+enlarge=True)``). Every run is a
 fresh subprocess (so ``ru_maxrss`` is its own peak memory) that simulates the
 capture, then times ``dualdeblur.deblur`` with the default settings (or
 ``--settings``). Prints, per run and as the median over ``--repeat`` runs, the
@@ -38,7 +39,6 @@ import statistics
 import subprocess
 import sys
 import time
-from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -93,36 +93,14 @@ def child(size, blur_px, settings_json) -> dict:
     if allocator == "tuned":  # as the dualdeblur command does at start
         tune_allocator()
     check_before = host_check_ms()
-    scene = load_scene("motorcycle")
-    for factor in range(1, 9):
-        # the bundled scene is too small for 1280x720 views (the simulator does not
-        # upsample): enlarge it first; a speed benchmark needs a realistic blur, not detail
-        big = replace(
-            scene,
-            image=cv2.resize(
-                scene.image, None, fx=factor, fy=factor, interpolation=cv2.INTER_CUBIC
-            )
-            .clip(0, 1)
-            .astype(np.float32),
-            depth=cv2.resize(
-                scene.depth, None, fx=factor, fy=factor, interpolation=cv2.INTER_NEAREST
-            ),
-            valid=None
-            if scene.valid is None
-            else cv2.resize(
-                scene.valid.astype(np.uint8),
-                None,
-                fx=factor,
-                fy=factor,
-                interpolation=cv2.INTER_NEAREST,
-            ).astype(bool),
-        )
-        try:
-            cap = make_capture(big, config="narrow-wide", seed=0, size=size, blur_px=blur_px)
-            break
-        except ValueError as err:
-            if "upsample" not in str(err) or factor == 8:
-                raise
+    cap = make_capture(
+        load_scene("motorcycle"),
+        config="narrow-wide",
+        seed=0,
+        size=size,
+        blur_px=blur_px,
+        enlarge=True,
+    )
     settings = Settings(**{"max_blur_px": blur_px, **options})
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t0 = time.perf_counter()

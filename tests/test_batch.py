@@ -307,12 +307,20 @@ def test_the_settings_options_are_deblurs():
         return {
             a.option_strings[0]: (a.default, a.help, a.type, a.metavar)
             for a in p._actions
-            if a.dest in ("scales", "iterations", "final_iterations", "max_blur_px", "seed")
+            if a.dest
+            in (
+                "scales",
+                "iterations",
+                "final_iterations",
+                "max_blur_px",
+                "max_blind_pixels",
+                "seed",
+            )
         }
 
     batch, deblur = _subparser("batch"), _subparser("deblur")
     shared = settings_options(batch)
-    assert shared == settings_options(deblur) and len(shared) == 5
+    assert shared == settings_options(deblur) and len(shared) == 6
     options = {a.option_strings[0] for a in batch._actions if a.option_strings}
     assert options == {"-h", "-o", "--workers", "--scheduler", "-q", *shared}
     assert all(a.help for a in batch._actions)

@@ -3,6 +3,7 @@
 from dataclasses import replace
 from types import SimpleNamespace
 
+import cv2
 import numpy as np
 import pytest
 
@@ -141,6 +142,33 @@ def test_experiment_defaults_and_capture():
     )
     np.testing.assert_array_equal(cap.narrow, same.narrow)
     assert cap.narrow.shape == (QUICK_SIZE[1], QUICK_SIZE[0], 3)
+
+
+def test_a_scene_too_small_for_the_view_is_enlarged_on_request():
+    scene = load_scene("motorcycle")
+    small = replace(
+        scene,
+        image=cv2.resize(scene.image, (60, 40), interpolation=cv2.INTER_AREA),
+        depth=cv2.resize(scene.depth, (60, 40), interpolation=cv2.INTER_NEAREST),
+        valid=np.ones((40, 60), bool),
+    )
+    with pytest.raises(ValueError, match="would upsample the source"):
+        make_capture(small, size=(64, 48), blur_px=3.0)
+    cap = make_capture(small, size=(64, 48), blur_px=3.0, enlarge=True)
+    assert cap.narrow.shape == (48, 64, 3) and cap.truth.depth_narrow.shape == (48, 64)
+    # the smallest whole factor that fits: the same capture as from the scene enlarged by hand
+    for factor in range(2, 9):
+        f = dict(fx=factor, fy=factor)
+        image = cv2.resize(small.image, None, **f, interpolation=cv2.INTER_CUBIC)
+        depth = cv2.resize(small.depth, None, **f, interpolation=cv2.INTER_NEAREST)
+        valid = np.ones(depth.shape, bool)
+        big = replace(small, image=image.clip(0, 1).astype(np.float32), depth=depth, valid=valid)
+        try:
+            ref = make_capture(big, size=(64, 48), blur_px=3.0)
+        except ValueError:
+            continue
+        break
+    np.testing.assert_array_equal(cap.narrow, ref.narrow)
 
 
 # ----------------------------------------------------------------------- harness

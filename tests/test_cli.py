@@ -11,9 +11,11 @@ import pytest
 
 from dualdeblur._version import __version__
 from dualdeblur.cli import EXIT_USAGE, CLIError, build_parser, main, run_command
+from dualdeblur.cli.deblur import settings_from_args
 from dualdeblur.cli.evaluate import figure_lines
 from dualdeblur.evaluate import evaluate
 from dualdeblur.io import read_image, write_image
+from dualdeblur.pipeline import Settings
 from dualdeblur.synth import DEFAULT_NOISE
 
 SMALL = ["--size", "92", "62", "--blur-px", "4"]
@@ -231,6 +233,7 @@ DEBLUR_OPTIONS = {
     "--iterations",
     "--final-iterations",
     "--max-blur-px",
+    "--max-blind-pixels",
     "--cor",
     "--seed",
     "-q",
@@ -486,6 +489,10 @@ def test_deblur_and_evaluate_errors(tmp_path, capsys, argv, match):
         (["--final-iterations", "0"], r"final_iterations must be an integer >= 1 or None, got 0"),
         (["--max-blur-px", "-1"], r"max_blur_px must be"),
         (["--seed", "-1"], r"seed must be an integer >= 0, got -1"),
+        (
+            ["--max-blind-pixels", "-5"],
+            r"max_blind_pixels must be an integer >= 1 or None, got -5",
+        ),
     ],
 )
 def test_deblur_rejects_a_bad_setting_before_writing(capture, tmp_path, capsys, option, match):
@@ -494,6 +501,16 @@ def test_deblur_rejects_a_bad_setting_before_writing(capture, tmp_path, capsys, 
     assert rc == 2
     assert re.fullmatch(rf"dualdeblur deblur: error: {match}.*\n", err), err
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_max_blind_pixels_reaches_the_settings_and_zero_means_every_level():
+    p = _subparser("deblur")
+    base = ["x", "-o", "y"]
+    assert settings_from_args(p.parse_args(base)).max_blind_pixels == Settings().max_blind_pixels
+    zero = p.parse_args([*base, "--max-blind-pixels", "0"])
+    assert settings_from_args(zero).max_blind_pixels is None
+    args = p.parse_args([*base, "--max-blind-pixels", "1000"])
+    assert settings_from_args(args).max_blind_pixels == 1000
 
 
 def test_deblur_with_a_fixed_cor(capture, tmp_path, capsys):

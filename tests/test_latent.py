@@ -9,6 +9,7 @@ from dualdeblur.operators import BlurOperator
 from dualdeblur.solve.latent import (
     TV_WEIGHT,
     conjugate_gradient,
+    fourier_preconditioner,
     gradient,
     gradient_adjoint,
     shock_filter,
@@ -107,6 +108,78 @@ def test_conjugate_gradient_solves_spd_system():
         lambda v: (a @ v.ravel()).reshape(v.shape), b, x_true, max_iter=5, tol=1e-6
     )
     assert n0 == 0
+
+
+def test_preconditioned_cg_solves_spd_system_and_an_exact_inverse_takes_one_step():
+    rng = np.random.default_rng(6)
+    q = rng.standard_normal((30, 30))
+    a = q.T @ q + 0.5 * np.eye(30)
+    x_true = rng.standard_normal(30)
+    b = a @ x_true
+    jacobi = np.diag(a)
+    x, n = conjugate_gradient(
+        lambda v: a @ v,
+        b,
+        np.zeros(30),
+        max_iter=200,
+        tol=1e-10,
+        preconditioner=lambda r: r / jacobi,
+    )
+    np.testing.assert_allclose(x, x_true, rtol=1e-6, atol=1e-7)
+    inv = np.linalg.inv(a)
+    x1, n1 = conjugate_gradient(
+        lambda v: a @ v, b, np.zeros(30), max_iter=5, tol=1e-8, preconditioner=lambda r: inv @ r
+    )
+    assert n1 == 1
+    np.testing.assert_allclose(x1, x_true, rtol=1e-6, atol=1e-6)
+
+
+def test_fourier_preconditioner_is_spd_and_speeds_up_cg():
+    op = _operator()
+    rho = 4 * TV_WEIGHT
+    apply_p = fourier_preconditioner(op, rho)
+    rng = np.random.default_rng(8)
+    x, y = rng.standard_normal((2,) + op.shape)
+    px, py = apply_p(x), apply_p(y)
+    assert abs(np.vdot(px, y) - np.vdot(x, py)) < 1e-5 * abs(np.vdot(px, y))
+    assert np.vdot(px, x) > 0
+    assert apply_p(np.stack([x, y], axis=-1)).shape == op.shape + (2,)
+
+    def normal(v):
+        out = op.adjoint(op.forward(v.astype(np.float32))).astype(np.float64)
+        return out + rho * gradient_adjoint(gradient(v))
+
+    sharp = _sharp().astype(np.float64)
+    b = normal(sharp)
+    x0 = op.forward(sharp.astype(np.float32)).astype(np.float64)
+
+    def error(pc):
+        x, _ = conjugate_gradient(normal, b, x0, max_iter=4, tol=1e-12, preconditioner=pc)
+        return _psnr(x, sharp)
+
+    assert error(apply_p) > error(None) + 3.0
+
+
+def test_fourier_preconditioner_errors():
+    op = _operator()
+    with pytest.raises(ValueError, match="rho must be > 0, got 0"):
+        fourier_preconditioner(op, 0.0)
+    with pytest.raises(ValueError, match="probes must be an integer >= 1, got 0"):
+        fourier_preconditioner(op, 1.0, probes=0)
+
+
+def test_preconditioned_tv_deblur_is_closer_to_the_converged_solution():
+    rng = np.random.default_rng(23)
+    op = _operator(two_layers=True)
+    sharp = _sharp()
+    blurred = op.forward(sharp) + rng.normal(0, 0.005, sharp.shape).astype(np.float32)
+    converged = tv_deblur(op, blurred, max_iter=200, cg_iter=4, tol=1e-6)
+    fast = tv_deblur(
+        op, blurred, max_iter=10, preconditioner=lambda rho: fourier_preconditioner(op, rho)
+    )
+    slow = tv_deblur(op, blurred, max_iter=10)
+    assert _psnr(fast, converged) > _psnr(slow, converged) + 2.0
+    assert _psnr(fast, sharp) > _psnr(slow, sharp)
 
 
 def test_conjugate_gradient_carries_A_x_between_warm_starts():

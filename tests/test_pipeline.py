@@ -120,6 +120,30 @@ def test_final_iterations_set_the_finest_scale_only():
     assert [h["rgb"] for h in res.history] == [False, False, False, True, True]
 
 
+def test_a_large_pair_is_estimated_on_the_small_levels_and_deblurred_once_at_full_size():
+    cap = _capture()  # 64x48
+    s = Settings(n_scales=3, iterations=2, max_blur_px=6, max_blind_pixels=64 * 48 // 4)
+    assert s.scales() == pytest.approx([0.5, 0.5**0.5, 1.0])
+    assert s.blind_scales(cap.rig) == pytest.approx([0.5])
+    res = deblur(cap.narrow, cap.wide, cap.rig, settings=s)
+    sizes = [tuple(h["size"]) for h in res.history]
+    assert sizes == [(24, 32), (24, 32), (48, 64)]
+    assert [h["scale"] for h in res.history] == [3, 3, 1]
+    # the blind loop stays grey; the final pass runs the depth and an RGB latent step only
+    assert [h["rgb"] for h in res.history] == [False, False, True]
+    assert res.history[-1]["t_mdf"] == 0.0 and res.history[-1]["t_latent"] > 0.0
+    assert res.narrow.shape == cap.narrow.shape and res.depth_narrow.shape == (48, 64)
+    # a cap below the coarsest level keeps the coarsest
+    assert replace(s, max_blind_pixels=10).blind_scales(cap.rig) == pytest.approx([0.5])
+    # under the cap nothing changes
+    full = Settings(n_scales=2, iterations=2, max_blur_px=6, max_blind_pixels=None)
+    assert full.blind_scales(cap.rig) == full.scales()
+    same = replace(full, max_blind_pixels=64 * 48)
+    a = deblur(cap.narrow, cap.wide, cap.rig, settings=full)
+    b = deblur(cap.narrow, cap.wide, cap.rig, settings=same)
+    np.testing.assert_array_equal(a.narrow, b.narrow)
+
+
 # ----------------------------------------------------------------------- strategies
 def test_homography_steps_estimate_no_depth():
     cap = _capture()
@@ -337,6 +361,7 @@ BAD_SETTINGS = [
     ("latent_max_iter", 0, r"latent_max_iter must be an integer >= 1, got 0"),
     ("latent_cg_iter", True, r"latent_cg_iter must be an integer >= 1, got True"),
     ("latent_pose_merge", 0.5, r"latent_pose_merge must be a finite number in \[1, inf\)"),
+    ("max_blind_pixels", 0, r"max_blind_pixels must be an integer >= 1 or None, got 0"),
     ("seed", -1, r"seed must be an integer >= 0, got -1"),
 ]
 

@@ -33,6 +33,7 @@ from .geometry import lens_cor, map_pixels, pose_projections, unmap_pixels
 
 __all__ = [
     "LensBlur",
+    "LensBlurWrapper",
     "MapPool",
     "WarpAdjoint",
     "bilinear_sample",
@@ -550,6 +551,43 @@ class LensBlur:
         return np.ascontiguousarray(np.moveaxis(samples, 0, -1))
 
     # ----------------------------------------------------------- PSFs
+    def offsets(self, pixels, depth=None) -> np.ndarray:
+        """How far each active pose moves image content at ``pixels``: ``y - s_p(y)``.
+
+        Parameters
+        ----------
+        pixels : (M, 2) array_like, pixels ``(x, y)`` (need not be inside the image)
+        depth : float or (M,) array_like, metres, optional
+            Depth at the pixels; default the depth map's at the (clipped) pixels.
+
+        Returns
+        -------
+        (Na, M, 2) float64 ndarray, pixels; ``Na`` the active poses (none: 0 rows).
+        """
+        pix = np.asarray(pixels, np.float64).reshape(-1, 2)
+        act = self.active
+        if not len(act):
+            return np.zeros((0, len(pix), 2))
+        if depth is None:
+            h, w = self.shape
+            ix = np.clip(np.rint(pix[:, 0]), 0, w - 1).astype(np.int64)
+            iy = np.clip(np.rint(pix[:, 1]), 0, h - 1).astype(np.int64)
+            depth = self.depth[iy, ix]
+        src = unmap_pixels(pix, depth, self.poses[act], self.lens.K, self.cor)
+        return pix[None] - src
+
+    def reach(self) -> float:
+        """The largest offset (pixels) of any active pose at the image's corners and centre.
+
+        Over the nearest and the farthest depth of the map; 0 without active poses.
+        """
+        h, w = self.shape
+        probe = np.array(
+            [[0, 0], [w - 1, 0], [0, h - 1], [w - 1, h - 1], [(w - 1) / 2, (h - 1) / 2]]
+        )
+        d = [self.offsets(probe, float(z)) for z in (self.depth.min(), self.depth.max())]
+        return max(float(np.max(np.abs(x), initial=0.0)) for x in d)
+
     def psf(self, pixels, radius: int) -> np.ndarray:
         """Point-spread functions: the image of a point under the blur.
 
@@ -593,7 +631,43 @@ class LensBlur:
         return out
 
 
-class WarpAdjoint:
+class LensBlurWrapper:
+    """Base of operators built on a :class:`LensBlur` ``op``: its exact parts.
+
+    ``shape``, ``poses``, :meth:`columns`, :meth:`warp`, :meth:`psf`,
+    :meth:`reach` are the wrapped operator's and :meth:`normal` is
+    ``adjoint(forward(x))``; subclasses give ``forward`` and ``adjoint``.
+    """
+
+    def __init__(self, op: LensBlur):
+        if not isinstance(op, LensBlur):
+            raise TypeError(f"op must be a dualdeblur.blur.LensBlur, got {type(op).__name__}")
+        self.op = op
+        self.shape = op.shape
+        self.poses = op.poses
+
+    def normal(self, image) -> np.ndarray:
+        """``A^T A x``."""
+        return self.adjoint(self.forward(image))
+
+    def columns(self, image, pixels=None) -> np.ndarray:
+        """The exact operator's columns (:meth:`LensBlur.columns`)."""
+        return self.op.columns(image, pixels)
+
+    def warp(self, image, i: int, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+        """The exact operator's warp (:meth:`LensBlur.warp`)."""
+        return self.op.warp(image, i, interpolation)
+
+    def psf(self, pixels, radius: int) -> np.ndarray:
+        """The exact operator's PSFs (:meth:`LensBlur.psf`)."""
+        return self.op.psf(pixels, radius)
+
+    def reach(self) -> float:
+        """The exact operator's reach (:meth:`LensBlur.reach`)."""
+        return self.op.reach()
+
+
+class WarpAdjoint(LensBlurWrapper):
     """A :class:`LensBlur` whose adjoint is the fast :meth:`LensBlur.adjoint_warp`.
 
     For iterative solvers at large image sizes: forward, columns and warps are
@@ -602,22 +676,8 @@ class WarpAdjoint:
     ``op.forward`` / ``op.adjoint`` of the wrapped operator.
     """
 
-    def __init__(self, op: LensBlur):
-        self.op = op
-        self.shape = op.shape
-        self.poses = op.poses
-
     def forward(self, image) -> np.ndarray:
         return self.op.forward(image)
 
     def adjoint(self, image) -> np.ndarray:
         return self.op.adjoint_warp(image)
-
-    def normal(self, image) -> np.ndarray:
-        return self.adjoint(self.forward(image))
-
-    def columns(self, image, pixels=None) -> np.ndarray:
-        return self.op.columns(image, pixels)
-
-    def warp(self, image, i: int, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
-        return self.op.warp(image, i, interpolation)

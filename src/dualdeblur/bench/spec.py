@@ -17,6 +17,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ..data import SCENES, load_scene
@@ -277,6 +278,7 @@ def make_capture(
     size: tuple[int, int] = DEFAULT_SIZE,
     blur_px: float | None = None,
     noise: float | None = None,
+    enlarge: bool = False,
 ) -> Capture:
     """Simulate the capture of a bundled scene that every method then sees.
 
@@ -295,23 +297,47 @@ def make_capture(
         Largest blur on the narrow lens, pixels; default :func:`blur_for_size`.
     noise : float, optional
         Noise standard deviation, grey levels of 255; default synth's.
+    enlarge : bool
+        For views larger than the bundled scenes allow (the simulator never
+        upsamples): enlarge the scene first (bicubic, nearest for depth and
+        mask) by the smallest whole factor that fits, as for the speed
+        benchmarks' photo-sized captures (a realistic blur, no new detail).
 
     Returns
     -------
     Capture
     """
     kw = {} if noise is None else {"noise": float(noise)}
-    return simulate(
-        scene.image,
-        scene.depth,
-        config=config,
-        blur_px=blur_for_size(size) if blur_px is None else float(blur_px),
-        rng=int(seed),
-        protocol=protocol,
-        size=tuple(size),
-        valid=scene.valid,
-        **kw,
-    )
+    for factor in range(1, 65 if enlarge else 2):
+        try:
+            image, depth, valid = _enlarged(scene, factor)
+            return simulate(
+                image,
+                depth,
+                config=config,
+                blur_px=blur_for_size(size) if blur_px is None else float(blur_px),
+                rng=int(seed),
+                protocol=protocol,
+                size=tuple(size),
+                valid=valid,
+                **kw,
+            )
+        except ValueError as err:
+            if not enlarge or "upsample" not in str(err):
+                raise
+    raise ValueError(f"no enlargement up to 64x of the scene fits a {size[0]}x{size[1]} view")
+
+
+def _enlarged(scene, factor: int):
+    """``(image, depth, valid)`` of ``scene`` enlarged ``factor`` times."""
+    if factor == 1:
+        return scene.image, scene.depth, scene.valid
+    image = cv2.resize(scene.image, None, fx=factor, fy=factor, interpolation=cv2.INTER_CUBIC)
+    depth = cv2.resize(scene.depth, None, fx=factor, fy=factor, interpolation=cv2.INTER_NEAREST)
+    valid = cv2.resize(
+        scene.valid.astype(np.uint8), None, fx=factor, fy=factor, interpolation=cv2.INTER_NEAREST
+    ).astype(bool)
+    return np.clip(image, 0, 1).astype(np.float32), depth, valid
 
 
 @dataclass(frozen=True)

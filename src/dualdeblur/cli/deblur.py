@@ -29,8 +29,8 @@ _DEFAULTS = Settings()
 def add_settings_arguments(parser) -> None:
     """Add the options of the deblurring settings (``dualdeblur deblur`` and ``batch``).
 
-    ``--scales``, ``--iterations``, ``--final-iterations``, ``--max-blur-px``
-    and ``--seed``, with the library's defaults; :func:`settings_from_args`
+    ``--scales``, ``--iterations``, ``--final-iterations``, ``--max-blur-px``,
+    ``--max-blind-pixels`` and ``--seed``, with the library's defaults; :func:`settings_from_args`
     reads them back.
 
     Parameters
@@ -61,6 +61,14 @@ def add_settings_arguments(parser) -> None:
         help="largest blur the pose grid covers, pixels on the longer lens",
     )
     parser.add_argument(
+        "--max-blind-pixels",
+        type=int,
+        default=_DEFAULTS.max_blind_pixels,
+        metavar="N",
+        help="estimate the blur on the pyramid's levels of at most N pixels, then deblur the "
+        "full-size pair once (faster on large photos); 0: every level",
+    )
+    parser.add_argument(
         "--seed",
         type=int,
         default=_DEFAULTS.seed,
@@ -76,6 +84,7 @@ def settings_from_args(args: argparse.Namespace) -> Settings:
         iterations=args.iterations,
         final_iterations=args.final_iterations,
         max_blur_px=args.max_blur_px,
+        max_blind_pixels=args.max_blind_pixels or None,
         seed=args.seed,
     )
 

@@ -7,9 +7,12 @@ latent images the shock-filtered blurred images, MDFs a delta at the identity
 pose, the COR the rig's (the optical centre unless the rig file gives a
 guess), and the depth from the blurred pair. The pose grid of the coarsest
 scale covers ``max_blur_px`` (pan and tilt); afterwards only the MDFs'
-dilated support is kept, within a scale and from scale to scale. At the end
-the result is moved by the pan/tilt that best registers it to the blurred
-input (:func:`~dualdeblur.pipeline.steps.register_to_input`).
+dilated support is kept, within a scale and from scale to scale. A pair
+larger than ``Settings.max_blind_pixels`` is estimated on the pyramid's levels
+below that size and then deblurred once at full size with the estimated
+MDFs: one depth step and one RGB latent step (the *final pass*).
+At the end the result is moved by the pan/tilt that best registers it to
+the blurred input (:func:`~dualdeblur.pipeline.steps.register_to_input`).
 
 The steps are passed in, so that the ablations and the normal-camera
 baseline are the same driver with other steps (:data:`NO_PRIOR`,
@@ -127,29 +130,42 @@ def deblur(
     history = []
     t_start = time.perf_counter()
     state = None
-    scales = settings.scales()
-    for scale_index, scale in zip(range(len(scales), 0, -1), scales, strict=True):
+    scales = settings.blind_scales(rig)
+    final_pass = scales[-1] < 1.0
+
+    def run(names, it, n_iter, step_settings):
+        state.info = {}
+        rec = {"scale": state.scale_index, "iteration": it, "size": state.rig.narrow.shape}
+        for name, fn in steps.items():
+            rec[f"t_{name}"] = 0.0
+            if fn is None or name not in names:
+                continue
+            t = time.perf_counter()
+            fn(state, step_settings)
+            rec[f"t_{name}"] = dt = time.perf_counter() - t
+            timings[name] += dt
+        rec.update(
+            n_poses=len(state.grid),
+            cor=state.rig.cor.tolist(),
+            rgb=bool(state.rgb),
+            depth_misregistration_px=_finite_or_none(state.depth_misregistration_px),
+        )
+        history.append(rec)
+        say(_progress_line(state, rec, it, n_iter))
+
+    n_levels = settings.n_scales
+    for scale_index, scale in zip(range(n_levels, 0, -1), scales, strict=False):
         state = _start_scale(state, images, rig, scale_index, scale, settings, steps)
         step_settings = settings.for_scale(state.scale_index, rig)
         n_iter = settings.iterations_at(state.scale_index)
         for it in range(1, n_iter + 1):
-            state.rgb = state.scale_index == 1 and it > n_iter - settings.rgb_iterations
-            state.info = {}
-            rec = {"scale": state.scale_index, "iteration": it, "size": state.rig.narrow.shape}
-            for name, fn in steps.items():
-                t = time.perf_counter()
-                if fn is not None:
-                    fn(state, step_settings)
-                rec[f"t_{name}"] = dt = time.perf_counter() - t
-                timings[name] += dt
-            rec.update(
-                n_poses=len(state.grid),
-                cor=state.rig.cor.tolist(),
-                rgb=bool(state.rgb),
-                depth_misregistration_px=_finite_or_none(state.depth_misregistration_px),
-            )
-            history.append(rec)
-            say(_progress_line(state, rec, it, n_iter))
+            last = state.scale_index == 1 and it > n_iter - settings.rgb_iterations
+            state.rgb = last and not final_pass
+            run(STAGES, it, n_iter, step_settings)
+    if final_pass:  # the MDFs of the working scale, one depth and one RGB latent step
+        state = _start_scale(state, images, rig, 1, 1.0, settings, steps)
+        state.rgb = True
+        run(("depth", "latent"), 1, 1, settings.for_scale(1, rig))
     t = time.perf_counter()
     c = register_to_input(state)
     timings["register"] = time.perf_counter() - t

@@ -19,11 +19,15 @@ from ..solve.depth import DEFAULT_DEPTH_BOUNDS
 from ..solve.latent import TV_WEIGHT
 from ..solve.mdf import ALPHA_BASE, TIKHONOV_THRESHOLD, TIKHONOV_WEIGHT
 
-__all__ = ["INTERMEDIATE_TV_WEIGHT", "Settings", "settings_dict"]
+__all__ = ["INTERMEDIATE_TV_WEIGHT", "MAX_BLIND_PIXELS", "Settings", "settings_dict"]
 
 #: TV weight of the grey intermediate latent images of the coarser scales
 #: (ours): a stronger prior there gives the MDF step cleaner edges.
 INTERMEDIATE_TV_WEIGHT = 0.02
+
+#: Pixels of the blind loop's finest level (ours): larger pairs are estimated
+#: below it and deblurred once at full size (:attr:`Settings.max_blind_pixels`).
+MAX_BLIND_PIXELS = 250_000
 
 
 @dataclass(frozen=True)
@@ -90,6 +94,12 @@ class Settings:
         The latent steps blur with a cheaper MDF: poses within cells of this
         many lattice steps per axis merge into their weighted mean
         (:func:`dualdeblur.poses.merge_poses`); 1: the MDF's own poses.
+    max_blind_pixels : int or None
+        The blind alternations run on the pyramid's levels whose narrow
+        image has at most this many pixels (at least on the coarsest); a
+        larger pair is then deblurred once at full size with the estimated
+        MDFs (one depth step and one RGB latent step, the *final pass*).
+        ``None``: every level, up to full size.
     seed : int
         Seed of the MDF step's pixel subsampling.
     """
@@ -114,8 +124,9 @@ class Settings:
     max_poses: int | None = 600
     depth_bounds: tuple[float, float] = DEFAULT_DEPTH_BOUNDS
     latent_max_iter: int = 10
-    latent_cg_iter: int = 2
+    latent_cg_iter: int = 1
     latent_pose_merge: float = 2.0
+    max_blind_pixels: int | None = MAX_BLIND_PIXELS
     seed: int = 0
 
     def __post_init__(self):
@@ -130,7 +141,7 @@ class Settings:
             _check_int(self, name, lo=1)
         _check_int(self, "support_dilation", lo=0)
         _check_int(self, "seed", lo=0)
-        for name in ("final_iterations", "max_poses"):
+        for name in ("final_iterations", "max_poses", "max_blind_pixels"):
             if getattr(self, name) is not None:
                 _check_int(self, name, lo=1, none="or None")
         _check_real(self, "scale_factor", lo=0, hi=1, closed="()")
@@ -177,6 +188,20 @@ class Settings:
         return replace(
             self, tv_weight_intermediate=target if w == 1 else coarse + w * (target - coarse)
         )
+
+    def blind_scales(self, rig: Rig) -> list[float]:
+        """Image scales of the blind loop for ``rig``, coarse to fine.
+
+        The pyramid's levels (:meth:`scales`) whose narrow image has at most
+        ``max_blind_pixels`` pixels, and at least the coarsest; when the
+        finest of them is not 1, a final pass at full size follows.
+        """
+        levels = self.scales()
+        if self.max_blind_pixels is None:
+            return levels
+        pixels = rig.narrow.width * rig.narrow.height
+        kept = [s for s in levels if s * s * pixels <= self.max_blind_pixels]
+        return kept or levels[:1]
 
     def scales(self) -> list[float]:
         """Image scale of each level, coarse to fine (the last is 1)."""

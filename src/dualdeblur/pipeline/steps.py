@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 import cv2
 import numpy as np
@@ -21,16 +22,18 @@ from ..blur import LensBlur, WarpAdjoint
 from ..camera import LENSES, Rig, exposure_overlap
 from ..colour import grey
 from ..geometry import lens_cor, pan_tilt_jacobian
+from ..patchblur import PatchBlur
 from ..poses import PoseGrid, carry_support, merge_poses, splat_to_grid
 from ..solve.cor import estimate_cor, median_depth
 from ..solve.depth import estimate_depth
-from ..solve.latent import tv_deblur
+from ..solve.latent import fourier_preconditioner, tv_deblur
 from ..solve.mdf import estimate_mdf, prior_weight
 from ..solve.register import align_translation
 from .settings import Settings
 from .state import State
 
 __all__ = [
+    "MAP_CACHE_BYTES",
     "MDF_BORDER",
     "CorStep",
     "MdfStep",
@@ -38,6 +41,7 @@ __all__ = [
     "carry",
     "centre_mdfs",
     "depth_step",
+    "latent_blur",
     "latent_step",
     "no_prior",
     "plain_prior",
@@ -48,6 +52,9 @@ __all__ = [
 
 #: Pixels at each image border the MDF step ignores (replicated-border mismatch).
 MDF_BORDER = 4
+
+#: Most bytes of warp maps the latent step caches per lens (above: :func:`latent_blur`).
+MAP_CACHE_BYTES = 1 << 30
 
 Prior = Callable[[Rig, int, Settings], float]
 
@@ -204,8 +211,11 @@ def latent_step(state: State, settings: Settings) -> None:
     """TV-regularised non-blind deblurring of each lens (thesis §5.4, step 4).
 
     Grey or RGB as ``state.rgb`` says; ADMM (:func:`dualdeblur.solve.latent.tv_deblur`)
-    with the fast approximate adjoint (:class:`dualdeblur.blur.WarpAdjoint`)
-    and the MDF's poses merged in cells of ``latent_pose_merge`` lattice steps.
+    on :func:`latent_blur` (the exact blur with the fast approximate adjoint,
+    or the patch-wise blur when the warp maps would not fit in memory),
+    CG preconditioned by the blur's mean power spectrum
+    (:func:`dualdeblur.solve.latent.fourier_preconditioner`), and the MDF's
+    poses merged in cells of ``latent_pose_merge`` lattice steps.
     """
     for k in LENSES:
         blurred = state.blurred[k] if state.rgb else state.blurred_grey[k]
@@ -222,17 +232,33 @@ def latent_step(state: State, settings: Settings) -> None:
         weight = settings.tv_weight if state.rgb else settings.tv_weight_intermediate
         state.latent[k] = np.clip(
             tv_deblur(
-                WarpAdjoint(lens_op),
+                latent_blur(lens_op),
                 blurred,
                 tv_weight=weight,
                 x0=x0,
                 max_iter=settings.latent_max_iter,
                 cg_iter=settings.latent_cg_iter,
+                preconditioner=partial(fourier_preconditioner, lens_op),
             ),
             0,
             1,
         ).astype(np.float32)
         lens_op.release()
+
+
+def latent_blur(op: LensBlur):
+    """The blur the latent step solves with: exact warps while their maps fit, else patches.
+
+    :class:`~dualdeblur.blur.WarpAdjoint` (the exact blur, the fast
+    approximate adjoint) caches two float32 maps per pose; when they would
+    take more than :data:`MAP_CACHE_BYTES`, the efficient filter flow
+    :class:`~dualdeblur.patchblur.PatchBlur`, whose memory does not grow with
+    the poses.
+    """
+    h, w = op.shape
+    if 8 * h * w * len(op.active) > MAP_CACHE_BYTES:
+        return PatchBlur(op)
+    return WarpAdjoint(op)
 
 
 # ----------------------------------------------------------------------- the global pose

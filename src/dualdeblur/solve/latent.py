@@ -35,6 +35,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import scipy.fft
 from scipy import ndimage
 
 from ..operators import BlurOperator
@@ -42,6 +43,7 @@ from ..operators import BlurOperator
 __all__ = [
     "TV_WEIGHT",
     "conjugate_gradient",
+    "fourier_preconditioner",
     "gradient",
     "gradient_adjoint",
     "shock_filter",
@@ -175,6 +177,7 @@ def conjugate_gradient(
     tol: float,
     Ax0: np.ndarray | None = None,
     return_Ax: bool = False,
+    preconditioner: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, int] | tuple[np.ndarray, int, np.ndarray]:
     """Conjugate gradients for ``A x = b`` with a symmetric positive definite ``A``.
 
@@ -197,6 +200,9 @@ def conjugate_gradient(
         Also return ``A x`` of the result, for the next warm start's `Ax0`.
         It is ``b - r`` with the recurrence residual ``r``, i.e. no extra
         application of ``A`` (exact in exact arithmetic).
+    preconditioner : callable, optional
+        ``preconditioner(r) -> z``, a symmetric positive definite approximation
+        of ``A^{-1}`` (preconditioned CG, Saad Alg. 9.1); default none.
 
     Returns
     -------
@@ -236,24 +242,101 @@ def conjugate_gradient(
     r = b - Ax
     rr = float(np.vdot(r, r))
     stop = (tol * bnorm) ** 2
-    p = r.copy()
+
+    def precondition(res):
+        return res if preconditioner is None else np.asarray(preconditioner(res), np.float64)
+
+    z = precondition(r)
+    rz = float(np.vdot(r, z))
+    p = z.copy()
     k = 0
-    while k < max_iter and rr > stop:
+    while k < max_iter and rr > stop and rz > 0.0:
         Ap = np.asarray(apply_A(p), dtype=np.float64)
         pAp = float(np.vdot(p, Ap))
         if pAp <= 0.0:  # not positive definite along p (or exactly solved)
             break
-        alpha = rr / pAp
+        alpha = rz / pAp
         x += alpha * p
         r -= alpha * Ap
-        rr_new = float(np.vdot(r, r))
-        p *= rr_new / rr
-        p += r
-        rr = rr_new
+        rr = float(np.vdot(r, r))
         k += 1
+        if k == max_iter or rr <= stop:
+            break
+        z = precondition(r)
+        rz_new = float(np.vdot(r, z))
+        p *= rz_new / rz
+        p += z
+        rz = rz_new
     if return_Ax:
         return x, k, b - r
     return x, k
+
+
+# --------------------------------------------------------------------------- preconditioner
+def fourier_preconditioner(
+    op, rho: float, *, probes: int = 3
+) -> Callable[[np.ndarray], np.ndarray]:
+    """An approximate inverse of ``M^T M + rho grad^T grad`` by one FFT.
+
+    The blur is taken as one convolution whose power spectrum ``|K|^2`` is
+    the mean of the operator's PSFs' at a ``probes x probes`` grid over the
+    image; ``|D|^2`` is the forward-difference gradient's. The image is
+    extended by mirroring to twice its size (no jump at its borders, like
+    the operator's replicated border), divided by ``|K|^2 + rho |D|^2`` in
+    the Fourier domain and folded back: ``E^T F^{-1} (|K|^2 + rho |D|^2)^{-1}
+    F E / 4`` with ``E`` the mirror extension, symmetric positive definite
+    and, for a uniform symmetric blur, the exact inverse with reflecting
+    borders. Preconditioned CG then needs few iterations where the blur is
+    nearly uniform (Krishnan and Fergus, NIPS 2009, solve the uniform case
+    by this division alone).
+
+    Parameters
+    ----------
+    op : BlurOperator with ``psf(pixels, radius)`` and ``reach()``
+        E.g. :class:`dualdeblur.blur.LensBlur`.
+    rho : float
+        Weight of ``grad^T grad`` (> 0).
+    probes : int
+        PSFs per image axis (>= 1).
+
+    Returns
+    -------
+    callable
+        ``apply(r) -> z`` on ``(H, W)`` or ``(H, W, C)`` arrays (float64 out).
+    """
+    rho = float(rho)
+    if not (np.isfinite(rho) and rho > 0):
+        raise ValueError(f"rho must be > 0, got {rho}")
+    if int(probes) != probes or probes < 1:
+        raise ValueError(f"probes must be an integer >= 1, got {probes}")
+    h, w = op.shape
+    size = (2 * h, 2 * w)
+    radius = min(int(np.ceil(op.reach())) + 2, h - 1, w - 1)
+    xs = np.rint(np.linspace(0, w - 1, probes + 2)[1:-1])
+    ys = np.rint(np.linspace(0, h - 1, probes + 2)[1:-1])
+    pixels = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2).astype(np.int64)
+    psfs = np.asarray(op.psf(pixels, radius), np.float32)
+    kern = np.zeros((len(psfs),) + size, np.float32)
+    kern[:, : 2 * radius + 1, : 2 * radius + 1] = psfs
+    kern = np.roll(kern, (-radius, -radius), axis=(1, 2))  # centre on pixel (0, 0)
+    spec = scipy.fft.rfft2(kern)
+    power = np.mean(spec.real**2 + spec.imag**2, axis=0)
+    fy = np.fft.fftfreq(size[0])[:, None]
+    fx = np.fft.rfftfreq(size[1])[None, :]
+    d2 = 4.0 - 2.0 * np.cos(2 * np.pi * fy) - 2.0 * np.cos(2 * np.pi * fx)
+    inv = (0.25 / (power + rho * d2)).astype(np.float32)
+
+    def apply(r: np.ndarray) -> np.ndarray:
+        r = np.asarray(r, np.float32)
+        ext = np.concatenate([r, r[::-1]], axis=0)
+        ext = np.concatenate([ext, ext[:, ::-1]], axis=1)
+        spec = scipy.fft.rfft2(ext, axes=(0, 1))
+        spec *= inv if r.ndim == 2 else inv[..., None]
+        y = scipy.fft.irfft2(spec, s=size, axes=(0, 1))
+        out = y[:h, :w] + y[h:, :w][::-1] + y[:h, w:][:, ::-1] + y[h:, w:][::-1, ::-1]
+        return np.asarray(out, np.float64)
+
+    return apply
 
 
 # --------------------------------------------------------------------------- ADMM
@@ -282,6 +365,7 @@ def tv_deblur(
     tol: float = 1e-3,
     cg_tol: float | None = None,
     vectorial: bool = False,
+    preconditioner: Callable[[float], Callable[[np.ndarray], np.ndarray]] | None = None,
     callback: Callable[[int, np.ndarray, dict], bool | None] | None = None,
 ) -> np.ndarray:
     """TV-regularised non-blind deblurring by ADMM (thesis Eq. 5.18, supplement S2f).
@@ -320,6 +404,11 @@ def tv_deblur(
     vectorial : bool
         Colour TV coupling the channels; default per-channel TV (module
         Conventions).
+    preconditioner : callable, optional
+        ``preconditioner(rho) -> apply``, ``apply(r)`` an approximate inverse
+        of ``M^T M + rho grad^T grad`` (e.g.
+        :meth:`dualdeblur.patchblur.PatchBlur.preconditioner`): the
+        ``L``-updates run preconditioned CG. Default plain CG.
     callback : callable, optional
         ``callback(k, latent, info)`` after ADMM iteration ``k`` (from 1), with
         ``latent`` the current float64 estimate (do not modify) and ``info`` a
@@ -419,13 +508,21 @@ def tv_deblur(
         out += rho * gradient_adjoint(gradient(v32))
         return out
 
+    apply_p = None if preconditioner is None else preconditioner(rho)
     z = gradient(x.astype(np.float32))
     u = _project(z, lam / rho, vectorial) if x0 is not None else np.zeros_like(z)
     nx = None  # (M^T M + rho grad^T grad) x, carried from one CG solve to the next
     for k in range(1, int(max_iter) + 1):
         rhs = mtb + rho * gradient_adjoint(z - u)
         x, n_cg, nx = conjugate_gradient(
-            normal, rhs, x, max_iter=int(cg_iter), tol=cg_tol, Ax0=nx, return_Ax=True
+            normal,
+            rhs,
+            x,
+            max_iter=int(cg_iter),
+            tol=cg_tol,
+            Ax0=nx,
+            return_Ax=True,
+            preconditioner=apply_p,
         )
         gx = gradient(x.astype(np.float32))
         z_prev = z
