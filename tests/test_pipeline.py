@@ -157,7 +157,8 @@ def test_homography_steps_estimate_no_depth():
 def test_the_cor_step_moves_the_cor_from_its_scale_on():
     cap = make_capture(load_scene("motorcycle"), seed=0, size=(128, 96))
     rig = cap.rig.with_cor(np.zeros(3))
-    s = Settings(n_scales=3, iterations=2, max_blur_px=12, latent_max_iter=5)
+    # two CG steps a latent update: with one, this tiny capture's COR step keeps its start
+    s = Settings(n_scales=3, iterations=2, max_blur_px=12, latent_max_iter=5, latent_cg_iter=2)
     res = deblur(cap.narrow, cap.wide, rig, settings=s, steps=WITH_COR)
     assert WITH_COR.cor.from_scale == 3 and DL_BMD.cor is None
     assert np.linalg.norm(res.cor) > 0.05  # moved

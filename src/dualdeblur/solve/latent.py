@@ -280,15 +280,12 @@ def fourier_preconditioner(
 
     The blur is taken as one convolution whose power spectrum ``|K|^2`` is
     the mean of the operator's PSFs' at a ``probes x probes`` grid over the
-    image; ``|D|^2`` is the forward-difference gradient's. The image is
-    extended by mirroring to twice its size (no jump at its borders, like
-    the operator's replicated border), divided by ``|K|^2 + rho |D|^2`` in
-    the Fourier domain and folded back: ``E^T F^{-1} (|K|^2 + rho |D|^2)^{-1}
-    F E / 4`` with ``E`` the mirror extension, symmetric positive definite
-    and, for a uniform symmetric blur, the exact inverse with reflecting
-    borders. Preconditioned CG then needs few iterations where the blur is
-    nearly uniform (Krishnan and Fergus, NIPS 2009, solve the uniform case
-    by this division alone).
+    image; ``|D|^2`` is the forward-difference gradient's. The inverse
+    ``E^T F^{-1} (|K|^2 + rho |D|^2)^{-1} F E`` (``E`` zero-pads the image
+    by the blur's reach) is symmetric positive definite, and exact for a
+    uniform blur away from the borders, so preconditioned CG needs few
+    iterations where the blur is nearly uniform (Krishnan and Fergus, NIPS
+    2009, solve the uniform case by this division alone).
 
     Parameters
     ----------
@@ -310,12 +307,15 @@ def fourier_preconditioner(
     if int(probes) != probes or probes < 1:
         raise ValueError(f"probes must be an integer >= 1, got {probes}")
     h, w = op.shape
-    size = (2 * h, 2 * w)
-    radius = min(int(np.ceil(op.reach())) + 2, h - 1, w - 1)
+    radius = int(np.ceil(op.reach())) + 2
     xs = np.rint(np.linspace(0, w - 1, probes + 2)[1:-1])
     ys = np.rint(np.linspace(0, h - 1, probes + 2)[1:-1])
     pixels = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2).astype(np.int64)
     psfs = np.asarray(op.psf(pixels, radius), np.float32)
+    size = (
+        scipy.fft.next_fast_len(h + 2 * radius, real=True),
+        scipy.fft.next_fast_len(w + 2 * radius, real=True),
+    )
     kern = np.zeros((len(psfs),) + size, np.float32)
     kern[:, : 2 * radius + 1, : 2 * radius + 1] = psfs
     kern = np.roll(kern, (-radius, -radius), axis=(1, 2))  # centre on pixel (0, 0)
@@ -324,17 +324,16 @@ def fourier_preconditioner(
     fy = np.fft.fftfreq(size[0])[:, None]
     fx = np.fft.rfftfreq(size[1])[None, :]
     d2 = 4.0 - 2.0 * np.cos(2 * np.pi * fy) - 2.0 * np.cos(2 * np.pi * fx)
-    inv = (0.25 / (power + rho * d2)).astype(np.float32)
+    inv = (1.0 / (power + rho * d2)).astype(np.float32)
 
     def apply(r: np.ndarray) -> np.ndarray:
-        r = np.asarray(r, np.float32)
-        ext = np.concatenate([r, r[::-1]], axis=0)
-        ext = np.concatenate([ext, ext[:, ::-1]], axis=1)
-        spec = scipy.fft.rfft2(ext, axes=(0, 1))
+        r = np.asarray(r)
+        buf = np.zeros(size + r.shape[2:], np.float32)
+        buf[:h, :w] = r
+        spec = scipy.fft.rfft2(buf, axes=(0, 1))
         spec *= inv if r.ndim == 2 else inv[..., None]
-        y = scipy.fft.irfft2(spec, s=size, axes=(0, 1))
-        out = y[:h, :w] + y[h:, :w][::-1] + y[:h, w:][:, ::-1] + y[h:, w:][::-1, ::-1]
-        return np.asarray(out, np.float64)
+        out = scipy.fft.irfft2(spec, s=size, axes=(0, 1))
+        return np.asarray(out[:h, :w], np.float64)
 
     return apply
 
