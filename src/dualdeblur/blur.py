@@ -551,14 +551,14 @@ class LensBlur:
         return np.ascontiguousarray(np.moveaxis(samples, 0, -1))
 
     # ----------------------------------------------------------- PSFs
-    def offsets(self, pixels, depth=None) -> np.ndarray:
+    def offsets(self, pixels, depth) -> np.ndarray:
         """How far each active pose moves image content at ``pixels``: ``y - s_p(y)``.
 
         Parameters
         ----------
         pixels : (M, 2) array_like, pixels ``(x, y)`` (need not be inside the image)
-        depth : float or (M,) array_like, metres, optional
-            Depth at the pixels; default the depth map's at the (clipped) pixels.
+        depth : float or (M,) array_like, metres
+            Depth at the pixels (``inf`` allowed).
 
         Returns
         -------
@@ -568,11 +568,6 @@ class LensBlur:
         act = self.active
         if not len(act):
             return np.zeros((0, len(pix), 2))
-        if depth is None:
-            h, w = self.shape
-            ix = np.clip(np.rint(pix[:, 0]), 0, w - 1).astype(np.int64)
-            iy = np.clip(np.rint(pix[:, 1]), 0, h - 1).astype(np.int64)
-            depth = self.depth[iy, ix]
         src = unmap_pixels(pix, depth, self.poses[act], self.lens.K, self.cor)
         return pix[None] - src
 

@@ -170,37 +170,40 @@ class PatchBlur(LensBlurWrapper):
         self.radius = R
         self.fft_size = N = scipy.fft.next_fast_len(L + 2 * R, real=True)
 
-        # ---- inverse depth on the output canvas (NaN outside the image)
+        # ---- the output canvas; the layers each patch's output block touches
         self._m = M = L + 2 * R  # output block side
-        ch = (self._ny - 1) * s + M
-        cw = (self._nx - 1) * s + M
-        self._canvas_shape = (ch, cw)
+        self._canvas_shape = ((self._ny - 1) * s + M, (self._nx - 1) * s + M)
         self._origin = t + 2 * R  # canvas index of image row/col 0
-        o = self._origin
-        qc = np.full((ch, cw), np.nan, np.float32)
-        qc[o : o + h, o : o + w] = q
-        self._qcanvas = qc
-        blocks = sliding_window_view(qc, (M, M))[::s, ::s].reshape(-1, M, M)
-        if self.n_layers == 1:
-            self._layer_patches = [np.flatnonzero(~np.all(np.isnan(blocks), axis=(1, 2)))]
-        else:
-            dq = self.layer_q[1] - self.layer_q[0]
-            lo = np.nanmin(np.where(np.isnan(blocks), np.inf, blocks), axis=(1, 2))
-            hi = np.nanmax(np.where(np.isnan(blocks), -np.inf, blocks), axis=(1, 2))
-            self._layer_patches = [
-                np.flatnonzero((lo < ql + dq) & (hi > ql - dq)) for ql in self.layer_q
-            ]
+        lo, hi = self._block_ranges(q.astype(np.float32))
+        dq = self.layer_q[1] - self.layer_q[0] if self.n_layers > 1 else np.inf
+        self._layer_patches = [
+            np.flatnonzero((lo < ql + dq) & (hi > ql - dq) & (hi >= lo)) for ql in self.layer_q
+        ]
+        self._live = np.unique(np.concatenate(self._layer_patches))  # in some layer
         self._window = np.outer(_window(s, t), _window(s, t))
-        n_patches = len(self._centres)
-        self._pos = []  # per layer: each patch's row in the layer's spectra, -1 if inactive
-        for ids in self._layer_patches:
-            pos = np.full(n_patches, -1, np.int64)
-            pos[ids] = np.arange(len(ids))
-            self._pos.append(pos)
         self._spectra: dict[int, np.ndarray] = {}
         n_spec = sum(len(p) for p in self._layer_patches)
         self._keep_spectra = n_spec * N * (N // 2 + 1) * 8 <= _SPECTRA_BYTES
         self._chunk = max(1, _CHUNK_BYTES // (N * N * 16))
+
+    def _block_ranges(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per patch, the smallest and largest inverse depth its output block may see.
+
+        From ``stride``-square tiles of the canvas (a block's tiles cover it, so
+        the range can only be wider); ``lo > hi`` for blocks off the image.
+        """
+        s, M, o = self.stride, self._m, self._origin
+        h, w = self.shape
+        k = -(-M // s) + 1  # tiles a block may overlap
+        ty, tx = self._ny - 1 + k, self._nx - 1 + k
+        lo_c = np.full((ty * s, tx * s), np.inf, np.float32)
+        lo_c[o : o + h, o : o + w] = q
+        hi_c = np.where(np.isinf(lo_c), -np.inf, lo_c)
+        lo_t = lo_c.reshape(ty, s, tx, s).min(axis=(1, 3))
+        hi_t = hi_c.reshape(ty, s, tx, s).max(axis=(1, 3))
+        lo = sliding_window_view(lo_t, (k, k))[: self._ny, : self._nx].min(axis=(2, 3))
+        hi = sliding_window_view(hi_t, (k, k))[: self._ny, : self._nx].max(axis=(2, 3))
+        return lo.ravel(), hi.ravel()
 
     # ----------------------------------------------------------- kernels
     def _offsets(self, pixels, inv_depth: float) -> np.ndarray:
@@ -325,10 +328,6 @@ class PatchBlur(LensBlurWrapper):
             a, b = divmod(int(p), nx)
             target[a * s : a * s + size, b * s : b * s + size] += blk
 
-    def _live(self) -> np.ndarray:
-        """Patches active in at least one layer."""
-        return np.unique(np.concatenate(self._layer_patches))
-
     def _chunks(self, ids: np.ndarray):
         for a in range(0, len(ids), self._chunk):
             yield a, min(len(ids), a + self._chunk)
@@ -342,7 +341,7 @@ class PatchBlur(LensBlurWrapper):
         # spectra of the windowed source patches, once for all layers
         n_p = len(self._centres)
         X = np.zeros((n_p, N, N // 2 + 1), np.complex64)
-        live = self._live()
+        live = self._live
         for a, b in self._chunks(live):
             ids = live[a:b]
             buf = np.zeros((len(ids), N, N), np.float32)
@@ -382,7 +381,7 @@ class PatchBlur(LensBlurWrapper):
                 spec *= np.conj(self._spectra_of(layer, a, b))
                 G[ids] += spec
         jz = self._zero_extended()
-        live = self._live()
+        live = self._live
         for a, b in self._chunks(live):
             ids = live[a:b]
             back = scipy.fft.irfft2(G[ids], s=(N, N), workers=self.workers)
