@@ -15,7 +15,7 @@ benchmarks/bench_settings.py ...``).
 Usage::
 
     python benchmarks/bench_settings.py --settings '{}' '{"latent_cg_iter": 2}'
-        [--size 192x128] [--blur-px PX] [--scenes S,S] [--configs C,C] [--seeds 0,1]
+        [--size 370x250] [--blur-px PX] [--scenes S,S] [--configs C,C] [--seeds 0,1]
         [--captures scene:config:seed,...] [--enlarge]
 """
 
@@ -53,7 +53,7 @@ def _captures(args) -> list[tuple[str, str, int]]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--settings", nargs="+", required=True, metavar="JSON")
-    p.add_argument("--size", default="192x128", help="WxH (default 192x128)")
+    p.add_argument("--size", default="370x250", help="WxH (default 370x250)")
     p.add_argument("--blur-px", type=float, default=None, help="default: the bench's for the size")
     p.add_argument("--scenes", default="motorcycle,layers-coffee,layers-astronaut")
     p.add_argument("--configs", default="narrow-narrow,narrow-wide,wide-wide")

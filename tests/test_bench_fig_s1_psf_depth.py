@@ -15,18 +15,22 @@ def test_psf_depth_quick(tmp_path):
         header = next(csv.reader(fh))
     assert header == ["lens", "pixel_x", "pixel_y", "depth_m", "metric", "value"]
     rows = list(csv.DictReader(open(res["csv"], newline="")))
-    shift = {
-        (r["lens"], r["pixel_x"], float(r["depth_m"])): float(r["value"])
+    value = {
+        (r["lens"], r["pixel_x"], float(r["depth_m"]), r["metric"]): float(r["value"])
         for r in rows
-        if r["metric"] == "centroid_shift_px"
     }
-    points = {(lens, x) for lens, x, _ in shift}
+    points = {(lens, x) for lens, x, _, _ in value}
     assert len(points) == 4  # two pixels per lens
     for lens, x in points:
-        # shifts to the PSF at infinity: the nearer the scene, the farther the PSF moves
-        assert shift[(lens, x, np.inf)] == pytest.approx(0, abs=1e-9)
-        assert shift[(lens, x, 0.3)] > shift[(lens, x, 1.0)] > 0.01
-    assert max(shift.values()) > 0.1
+        spread = {z: value[(lens, x, z, "spread_px")] for z in (0.3, 1.0, np.inf)}
+        shift = {z: value[(lens, x, z, "centroid_shift_px")] for z in (0.3, 1.0, np.inf)}
+        # the nearer the scene, the longer the blur (the COR's translation) ...
+        assert spread[0.3] > spread[1.0] > spread[np.inf] > 0.3
+        assert spread[0.3] > 1.4 * spread[np.inf]
+        # ... about a centre that stays put: the sharp views are at the lens's mean
+        # pose, so depth moves the PSF's centroid only to second order
+        assert shift[np.inf] == pytest.approx(0, abs=1e-9)
+        assert shift[0.3] < 0.05 * spread[0.3]
     with open(res["csv_deblur"], newline="") as fh:
         assert next(csv.reader(fh)) == ["model", "model_depth_m", "region", "metric", "value"]
     drows = list(csv.DictReader(open(res["csv_deblur"], newline="")))

@@ -376,7 +376,7 @@ def test_deblur_evaluate_round_trip(capture, tmp_path, capsys):
     assert meta["inputs"] == [str(capture / f) for f in ("narrow.png", "wide.png", "rig.toml")]
     assert meta["cor"] == [0.0, 0.0, 0.0]  # the rig file's (a simulated capture's: unknown)
     assert meta["depth_trusted"] is True
-    assert set(meta["timings_s"]) == {"depth", "cor", "mdf", "latent", "register", "total"}
+    assert set(meta["timings_s"]) == {"depth", "cor", "mdf", "latent", "centre", "total"}
     s = meta["settings"]
     assert (s["n_scales"], s["iterations"], s["max_blur_px"], s["seed"]) == (2, 1, 6.0, 0)
     assert len(meta["history"]) == 2

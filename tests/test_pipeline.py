@@ -20,12 +20,12 @@ from dualdeblur.pipeline import (
     State,
     Steps,
     centre_mdfs,
+    centre_output,
     deblur,
     exposure_overlap,
     latent_step,
     no_prior,
     plain_prior,
-    register_to_input,
     window_prior,
 )
 from dualdeblur.pipeline.steps import carry
@@ -93,7 +93,7 @@ def test_pipeline_returns_a_consistent_result():
         assert s.depth_bounds[0] <= z.min() and z.max() <= s.depth_bounds[1]
     assert [(h["scale"], h["iteration"]) for h in res.history] == [(2, 1), (2, 2), (1, 1), (1, 2)]
     assert len(messages) == 4 and messages[0].startswith("scale 2 (") and " mdf " in messages[0]
-    assert set(res.timings) == {"depth", "cor", "mdf", "latent", "register", "total"}
+    assert set(res.timings) == {"depth", "cor", "mdf", "latent", "centre", "total"}
     assert res.timings["cor"] < 0.01  # no COR step by default
     assert res.timings["total"] >= sum(res.timings[n] for n in ("depth", "mdf", "latent"))
     assert [h["rgb"] for h in res.history] == [False, False, True, True]
@@ -155,9 +155,11 @@ def test_homography_steps_estimate_no_depth():
 
 
 def test_the_cor_step_moves_the_cor_from_its_scale_on():
-    cap = make_capture(load_scene("motorcycle"), seed=0, size=(128, 96))
+    # a far COR and unequal windows: on the standard protocol's captures of this size
+    # the COR barely changes the blur about the output pose and the step keeps its start
+    cap = make_capture(load_scene("motorcycle"), seed=1, size=(128, 96), protocol="unconstrained")
     rig = cap.rig.with_cor(np.zeros(3))
-    # two CG steps a latent update: with one, this tiny capture's COR step keeps its start
+    # two CG steps a latent update (with one the step keeps its start here too)
     s = Settings(n_scales=3, iterations=2, max_blur_px=12, latent_max_iter=5, latent_cg_iter=2)
     res = deblur(cap.narrow, cap.wide, rig, settings=s, steps=WITH_COR)
     assert WITH_COR.cor.from_scale == 3 and DL_BMD.cor is None
@@ -309,26 +311,38 @@ def test_centre_mdfs_keeps_the_blur_and_moves_the_mean_pose_to_the_identity(smal
     np.testing.assert_array_equal(state.latent["narrow"], latent)
 
 
-def test_register_to_input_moves_the_latent_onto_the_blurred_image(small_rig):
+def test_centre_output_moves_the_latent_to_the_narrow_lens_mean_pose(small_rig):
     rig = small_rig
     rng = np.random.default_rng(5)
     img = cv2.resize(
-        rng.random((24, 32)).astype(np.float32), (64, 48), interpolation=cv2.INTER_CUBIC
+        rng.random((12, 16)).astype(np.float32), (64, 48), interpolation=cv2.INTER_CUBIC
     )
     depth = {k: np.full(rig.lens(k).shape, 3.0, np.float32) for k in LENSES}
-    true_pose = np.array([[0.018, -0.012, 0.0]])  # ~1.4 / 1.0 px on the narrow lens
-    blurred = {
-        k: LensBlur.from_rig(rig, k, depth[k], true_pose, np.ones(1)).forward(img) for k in LENSES
+    grid = pose_grid(rig, 3.0)
+    # the narrow lens's blur: two poses whose mean is off the lattice
+    pick = np.flatnonzero(np.all(np.abs(grid.indices - [1, 0, 0]) <= [1, 0, 0], axis=1))
+    w = np.zeros(len(grid))
+    w[pick[0]], w[pick[-1]] = 0.25, 0.75
+    state = _state(rig, grid, grid, w, img, depth)
+    state.mdf["wide"] = grid.delta()  # another window: its own offset
+    before = {
+        k: LensBlur.from_rig(rig, k, depth[k], grid.poses, state.mdf[k]).forward(img)
+        for k in LENSES
     }
-    grid = pose_grid(rig, 2.0)
-    state = _state(rig, grid, grid, grid.delta(), img, depth, blurred)
-    c = register_to_input(state)
-    np.testing.assert_allclose(c, true_pose[0], atol=0.003)
+    c = centre_output(state)
+    np.testing.assert_allclose(c, w @ grid.poses)
+    assert np.abs(c).max() > 0.2 * np.abs(grid.step).max()
     inner = (slice(6, -6), slice(6, -6))
+    # both lenses moved by c, the poses by -c: the blur is unchanged to first order
     for k in LENSES:
-        before = np.abs(img - blurred[k])[inner].mean()
-        after = np.abs(state.latent[k] - blurred[k])[inner].mean()
-        assert after < 0.35 * before, (k, before, after)
+        op = LensBlur.from_rig(rig, k, state.depth[k], grid.poses - c, state.mdf[k])
+        err = np.abs(op.forward(state.latent[k]) - before[k])[inner].mean()
+        moved = np.abs(state.latent[k] - img)[inner].mean()
+        assert err < 0.1 * moved, (k, err, moved)
+    # the narrow latent is the view at its mean pose
+    at_mean = LensBlur.from_rig(rig, "narrow", depth["narrow"], c[None], np.ones(1)).forward(img)
+    off = np.abs(state.latent["narrow"] - at_mean)[inner].mean()
+    assert off < 0.1 * np.abs(img - at_mean)[inner].mean()
 
 
 # ----------------------------------------------------------------------- errors

@@ -75,7 +75,7 @@ def test_simulate_blurs_measurably_and_keeps_truth():
     assert cap.narrow.shape == (48, 64, 3) and cap.wide.shape == (48, 64, 3)
     # seeded: the same capture every run; the narrow lens (twice the focal
     # length) is blurred more than the wide one
-    expected = {"narrow": 12.748, "wide": 13.176}
+    expected = {"narrow": 20.537, "wide": 20.892}
     for which in LENSES:
         p = psnr(getattr(cap, which), getattr(t, which))
         assert p == pytest.approx(expected[which], abs=0.05)
@@ -108,6 +108,18 @@ def test_unequal_windows_give_unequal_mdfs():
         img, depth, blur_px=6, rng=1, exposure_narrow=(0, 0.04), exposure_wide=(0.03, 0.08)
     )
     assert np.abs(cap.truth.mdf_narrow - cap.truth.mdf_wide).sum() > 0.5
+
+
+def test_truth_is_the_view_at_the_narrow_lens_mean_pose():
+    img, depth = _two_layer()
+    cap = simulate(
+        img, depth, blur_px=6, rng=1, exposure_narrow=(0, 0.04), exposure_wide=(0.03, 0.08)
+    )
+    t = cap.truth
+    np.testing.assert_allclose(t.trajectory.mean_pose(cap.rig.narrow.exposure), 0, atol=1e-12)
+    step = np.abs(np.diff(np.unique(t.poses[:, 0]))).min()
+    assert np.all(np.abs(t.mdf_narrow @ t.poses) < 1e-6 * step + 1e-12)  # the splat keeps it
+    assert np.abs(t.mdf_wide @ t.poses).max() > 0.5 * step  # the later window is offset
 
 
 def test_same_seed_same_capture_other_seed_other():

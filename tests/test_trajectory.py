@@ -164,6 +164,18 @@ def test_scale_to_blur_hits_extent(rig):
     assert out.extent_px(rig.wide.exposure, rig.wide.focal_px, r) == pytest.approx(3.0, rel=1e-6)
 
 
+def test_mean_pose_and_centred_put_a_window_mean_at_the_identity():
+    tr = _ramp()  # rotvec x = t
+    np.testing.assert_allclose(tr.mean_pose((0.02, 0.06)), [0.04, 0.0, 0.0], atol=1e-12)
+    c = tr.centred((0.02, 0.06))
+    np.testing.assert_array_equal(c.times, tr.times)
+    np.testing.assert_allclose(c.mean_pose((0.02, 0.06)), 0.0, atol=1e-12)
+    # the motion is unchanged: only the reference moves
+    np.testing.assert_allclose(np.diff(c.rotvecs, axis=0), np.diff(tr.rotvecs, axis=0))
+    shake = shake_trajectory(0.1, rng=2)
+    np.testing.assert_allclose(shake.centred((0.0, 0.05)).mean_pose((0.0, 0.05)), 0, atol=1e-12)
+
+
 def test_scaled_multiplies_rotvecs():
     tr = shake_trajectory(0.1, rng=2)
     assert np.array_equal(tr.scaled(2.5).rotvecs, tr.rotvecs * 2.5)

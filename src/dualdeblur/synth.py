@@ -400,7 +400,10 @@ def simulate(
     t_start = min(rig.narrow.exposure[0], rig.wide.exposure[0])
     traj = shake_trajectory(t_end - t_start, rng=rng)
     traj = Trajectory(traj.times + t_start, traj.rotvecs)
-    traj = scale_to_blur(traj, rig.narrow.exposure, rig.narrow, blur_px)
+    shake = scale_to_blur(traj, rig.narrow.exposure, rig.narrow, blur_px)
+    # the sharp views sit at the output pose, the narrow lens's mean pose
+    # (docs/model.md "The output pose"); the blur length is measured from the start
+    traj = shake.centred(rig.narrow.exposure)
 
     grid = pose_grid(rig, _grid_range_px(traj, rig))
     blurred, mdfs = {}, {}
@@ -417,7 +420,7 @@ def simulate(
     for which in LENSES:
         info[f"psnr_blurred_{which}"] = psnr(blurred[which], views[which])
         info[f"extent_px_{which}"] = float(
-            traj.extent_px(
+            shake.extent_px(
                 rig.lens(which).exposure,
                 rig.lens(which).focal_px,
                 0.5 * math.hypot(rig.lens(which).width, rig.lens(which).height),

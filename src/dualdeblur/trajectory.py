@@ -18,9 +18,12 @@ Conventions
   rigid), about the centre of rotation of the rig (``Rig.cor``).
 * Rotation about x is tilt (moves the image vertically), about y is pan
   (horizontally), about z is roll (rotates the image about its centre).
-* A trajectory starts at the identity pose: the sharp (latent) images are the
-  views at ``t = times[0]``. A window that starts later has an MDF that is
-  offset from the identity pose.
+* The identity pose is where the sharp (latent) images are. A trajectory of
+  :func:`shake_trajectory` starts there; :meth:`Trajectory.centred` moves it
+  so that the mean pose over a window is the identity, the output pose of the
+  simulator and of DL-BMD (the exposure-weighted mean pose of the narrow
+  lens, docs/model.md "The output pose"). A window whose mean pose is not the
+  identity has an MDF offset from it.
 * Times are seconds on the rig's common clock (``Lens.exposure``).
 """
 
@@ -200,6 +203,38 @@ class Trajectory:
         m = max(1, int(math.ceil((end - start) / self.dt - 1e-9)))
         ts = start + (np.arange(m) + 0.5) * ((end - start) / m)
         return self.pose_at(ts), np.full(m, 1.0 / m)
+
+    def mean_pose(self, window) -> np.ndarray:
+        """The exposure-weighted mean pose over a window.
+
+        Parameters
+        ----------
+        window : (2,) array_like, seconds, inside :attr:`span`
+
+        Returns
+        -------
+        (3,) float64 ndarray, radians
+            The mean of :meth:`poses_in`'s poses with their weights: the
+            centroid of the window's MDF.
+        """
+        poses, weights = self.poses_in(window)
+        return weights @ poses
+
+    def centred(self, window) -> Trajectory:
+        """The same motion with its mean pose over ``window`` at the identity.
+
+        Parameters
+        ----------
+        window : (2,) array_like, seconds, inside :attr:`span`
+
+        Returns
+        -------
+        Trajectory
+            Same times; rotation vectors minus :meth:`mean_pose` of the
+            window (the first-order change of reference of small rotations,
+            the one the MDF's lattice of rotation vectors uses).
+        """
+        return Trajectory(self.times, self.rotvecs - self.mean_pose(window))
 
     def extent_px(self, window, focal_px: float, half_diagonal_px: float) -> float:
         """Largest image motion (pixels) from the identity pose over a window.

@@ -59,12 +59,11 @@ __all__ = [
 BORDER = 8
 #: Smallest image side: VIF's 4-scale pyramid needs 72 px after the border crop.
 MIN_SIDE = 72 + 2 * BORDER
-#: Default image size (width, height) of both views for the full benchmarks,
-#: chosen from measured run times so that Table S1 (3 scenes x 3 configurations
-#: + the unconstrained protocol = 12 captures, the six default methods) fits in
-#: about an hour on 2 cores (the timings: docs/benchmarks.md). The blind
-#: methods' time follows the pipeline (its pose support above all).
-DEFAULT_SIZE = (192, 128)
+#: Default image size (width, height) of both views for the full benchmarks:
+#: the demo's, with the 15 px blur of ``dualdeblur synth``, so that the figures
+#: are measured at a size users deblur (the 192 x 128 thumbnails of earlier
+#: figures: ``--size 192x128``). The run times: docs/benchmarks.md.
+DEFAULT_SIZE = (370, 250)
 #: Image size of the ``quick`` mode (tests, smoke runs).
 QUICK_SIZE = (128, 96)
 #: View width (pixels) at which :data:`dualdeblur.synth.DEFAULT_BLUR_PX` is the

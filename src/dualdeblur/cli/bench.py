@@ -157,7 +157,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description=(
             "Run every method on the same simulated captures of the bundled scenes and write "
             "the paper's tables and analyses: CSV (long format), markdown and PNG into a new "
-            "folder. Default sizes are chosen so that table-s1 runs in about an hour on 2 cores."
+            "folder. The default size is the demo's (370x250, 15 px blur); --size 192x128 "
+            "gives the thumbnails of earlier figures, --quick a smoke test."
         ),
     )
     sub = bench.add_subparsers(dest="bench_command", metavar="EXPERIMENT")

@@ -14,11 +14,11 @@ from .steps import (
     CorStep,
     MdfStep,
     centre_mdfs,
+    centre_output,
     depth_step,
     latent_step,
     no_prior,
     plain_prior,
-    register_to_input,
     window_prior,
 )
 
@@ -35,13 +35,13 @@ __all__ = [
     "State",
     "Steps",
     "centre_mdfs",
+    "centre_output",
     "deblur",
     "depth_step",
     "exposure_overlap",
     "latent_step",
     "no_prior",
     "plain_prior",
-    "register_to_input",
     "settings_dict",
     "window_prior",
 ]

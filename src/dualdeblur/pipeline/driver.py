@@ -11,8 +11,8 @@ dilated support is kept, within a scale and from scale to scale. A pair
 larger than ``Settings.max_blind_pixels`` is estimated on the pyramid's levels
 below that size and then deblurred once at full size with the estimated
 MDFs: one depth step and one RGB latent step (the *final pass*).
-At the end the result is moved by the pan/tilt that best registers it to
-the blurred input (:func:`~dualdeblur.pipeline.steps.register_to_input`).
+At the end the result is moved to the output pose, the narrow lens's mean
+pose (:func:`~dualdeblur.pipeline.steps.centre_output`).
 
 The steps are passed in, so that the ablations and the normal-camera
 baseline are the same driver with other steps (:data:`NO_PRIOR`,
@@ -39,11 +39,11 @@ from .steps import (
     CorStep,
     MdfStep,
     carry,
+    centre_output,
     depth_step,
     latent_step,
     no_prior,
     plain_prior,
-    register_to_input,
     resplat,
     rgb_start,
 )
@@ -167,8 +167,8 @@ def deblur(
         state.rgb = True
         run(("depth", "latent"), 1, 1, settings.for_scale(1, rig))
     t = time.perf_counter()
-    c = register_to_input(state)
-    timings["register"] = time.perf_counter() - t
+    c = centre_output(state)
+    timings["centre"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_start
     out = {k: state.latent[k] for k in LENSES}
     for k in LENSES:

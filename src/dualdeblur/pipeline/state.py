@@ -100,7 +100,7 @@ class Result:
         The centre of rotation, wide frame.
     timings : dict
         Stage name -> seconds over all scales (``"depth"``, ``"cor"``,
-        ``"mdf"``, ``"latent"``, ``"register"``, ``"total"``).
+        ``"mdf"``, ``"latent"``, ``"centre"``, ``"total"``).
     final_timings : dict
         Stage name -> seconds of the finest scale's last iteration.
     history : list of dict

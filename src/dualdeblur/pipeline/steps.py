@@ -21,14 +21,12 @@ import numpy as np
 from ..blur import LensBlur, WarpAdjoint
 from ..camera import LENSES, Rig, exposure_overlap
 from ..colour import grey
-from ..geometry import lens_cor, pan_tilt_jacobian
 from ..patchblur import PatchBlur
 from ..poses import PoseGrid, carry_support, merge_poses, splat_to_grid
-from ..solve.cor import estimate_cor, median_depth
+from ..solve.cor import estimate_cor
 from ..solve.depth import estimate_depth
 from ..solve.latent import fourier_preconditioner, tv_deblur
 from ..solve.mdf import estimate_mdf, prior_weight
-from ..solve.register import align_translation
 from .settings import Settings
 from .state import State
 
@@ -40,12 +38,12 @@ __all__ = [
     "Prior",
     "carry",
     "centre_mdfs",
+    "centre_output",
     "depth_step",
     "latent_blur",
     "latent_step",
     "no_prior",
     "plain_prior",
-    "register_to_input",
     "resplat",
     "window_prior",
 ]
@@ -305,35 +303,31 @@ def centre_mdfs(state: State) -> np.ndarray:
     return shift
 
 
-def register_to_input(state: State) -> np.ndarray:
-    """Translate the latent images onto their blurred inputs by one common pose.
+def centre_output(state: State, reference: str = "narrow") -> np.ndarray:
+    """Move the latent images to the output pose: the reference lens's mean pose.
 
-    For each lens the sub-pixel translation ``d_k`` (pixels) that best
-    registers the latent image to the blurred one is the phase-correlation
-    peak (:func:`dualdeblur.solve.register.align_translation`); the pan/tilt
-    ``c`` solves ``J_k c = d_k`` for both lenses in the least-squares sense
-    (``J_k`` the centre pixel's motion per radian at the lens's median depth,
-    :func:`dualdeblur.geometry.pan_tilt_jacobian`). The latent images
-    (bicubic) and depth maps (nearest) are warped by ``c``; the caller moves
-    the poses by ``-c``, so that ``sum_p w_p W_p L`` is unchanged to first
-    order. A lens whose peak is not trusted asks for no shift.
+    The output pose (docs/model.md "The output pose") is the
+    exposure-weighted mean pose of the reference lens's motion, the centroid
+    ``c = sum_p w_p p`` of its MDF; the simulator's sharp views sit there
+    too. Both lenses' latent images (bicubic) and depth maps (nearest) are
+    warped by ``c`` and the caller moves the poses by ``-c``, so that
+    ``sum_p w_p W_p L`` is unchanged to first order and the reference MDF's
+    mean pose becomes the identity. Both lenses move by the same pose, so
+    with unequal windows the other lens's MDF keeps its offset and the two
+    results stay in one frame.
+
+    Parameters
+    ----------
+    state : State
+    reference : {"narrow", "wide"}
 
     Returns
     -------
     (3,) float ndarray
-        The pose ``c`` (radians; roll 0).
+        The pose ``c`` (radians).
     """
-    rows, rhs = [], []
-    for k in LENSES:
-        _, shift = align_translation(grey(state.latent[k]), state.blurred_grey[k])
-        cor = lens_cor(state.rig.cor, state.rig.lens_baseline(k))
-        rows.append(
-            pan_tilt_jacobian(state.rig.lens(k), depth=median_depth(state.depth[k]), cor=cor)
-        )
-        rhs.append(shift[::-1])  # (row, col) -> (x, y)
-    c2, *_ = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)
-    c = np.array([c2[0], c2[1], 0.0])
-    if c.any():
+    c = state.mdf[reference] @ state.grid.poses
+    if np.any(c):
         _warp_views(state, c, cv2.INTER_CUBIC)
     return c
 

@@ -28,8 +28,8 @@ __all__ = ["MAX_ALIGN_SHIFT_PX", "align_translation", "translation_shift"]
 #: Largest translation (pixels) :func:`align_translation` accepts; a blind
 #: method's latent image is defined up to a global pose, and benchmarks of
 #: blind deblurring score after the best translation (Köhler et al., ECCV 2012).
-#: The simulator's sharp views are at the trajectory's start, which lies up to
-#: about 7 px from the blur's mean pose on the bundled captures (15 px blur).
+#: The simulator's sharp views and DL-BMD's results are at the narrow lens's
+#: mean pose; other methods' results may sit several pixels from it.
 MAX_ALIGN_SHIFT_PX = 10.0
 
 #: Sub-pixel resolution of the phase-correlation peak: 1 / 10 px.
