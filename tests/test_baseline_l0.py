@@ -253,7 +253,12 @@ def test_kernel_similarity_is_shift_invariant():
 def test_package_exports_one_api():
     package = dualdeblur.baselines.l0
     assert dualdeblur.baselines.l0_blind_deblur is package.l0_blind_deblur
-    assert dualdeblur.baselines.__all__ == ["L0Result", "kernel_similarity", "l0_blind_deblur"]
+    assert dualdeblur.baselines.__all__ == [
+        "L0Result",
+        "irls_deconvolve",
+        "kernel_similarity",
+        "l0_blind_deblur",
+    ]
     assert [name for name in package.__all__ if not hasattr(package, name)] == []
 
 

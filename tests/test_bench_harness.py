@@ -29,6 +29,8 @@ from dualdeblur.bench.harness import (
 from dualdeblur.bench.spec import (
     DEFAULT_SIZE,
     GRID_MARGIN,
+    ORACLE_MAX_ITER,
+    QUICK_NONBLIND_MAX_ITER,
     Experiment,
     blur_for_size,
     check_names,
@@ -125,7 +127,7 @@ def test_seeds_sizes_and_figure_outputs(tmp_path):
 def test_experiment_defaults_and_capture():
     exp = Experiment.of(None, "wide-wide", 2, None, True)
     assert exp.scenes == ("motorcycle",) and exp.size == QUICK_SIZE
-    assert exp.nonblind_max_iter == 10
+    assert exp.nonblind_max_iter == QUICK_NONBLIND_MAX_ITER
     assert exp.settings() == bench_settings(blur_for_size(QUICK_SIZE), quick=True, seed=2)
     assert exp.record() == {
         "scenes": ("motorcycle",),
@@ -135,7 +137,8 @@ def test_experiment_defaults_and_capture():
         "quick": True,
     }
     full = Experiment.of(("layers-coffee",), "narrow-wide", 0, (96, 96), False)
-    assert full.nonblind_max_iter == 20 and full.blur_px == pytest.approx(15.0 * 96 / 370)
+    assert full.nonblind_max_iter == ORACLE_MAX_ITER
+    assert full.blur_px == pytest.approx(15.0 * 96 / 370)
     cap = exp.capture("motorcycle", noise=0.0)
     same = make_capture(
         load_scene("motorcycle"), config="wide-wide", seed=2, size=QUICK_SIZE, noise=0.0

@@ -10,10 +10,12 @@ evaluation (DESIGN.md §3, "Baselines"):
     The input as it is; depth from the blurred pair
     (:func:`dualdeblur.solve.depth.estimate_depth`).
 ``"oracle"``
-    Non-blind TV deblurring (:func:`dualdeblur.solve.latent.tv_deblur`, TV
-    weight TV_WEIGHT (S2f), RGB, exact adjoint, :data:`ORACLE_MAX_ITER` ADMM
-    iterations) with the **true** MDF (on the truth's pose grid), depth and
-    COR; depth from the deblurred pair.
+    The pipeline's final non-blind step
+    (:func:`dualdeblur.solve.natural.hyper_laplacian_deblur`, its default
+    weight and exponent, RGB, exact adjoint, Fourier-preconditioned CG, at
+    most :data:`ORACLE_MAX_ITER` iterations per penalty) with the **true**
+    MDF (on the truth's pose grid), depth and COR; depth from the deblurred
+    pair.
 ``"homography"``
     The normal-camera method: DL-BMD's driver with the homography model
     (:data:`dualdeblur.pipeline.HOMOGRAPHY`: no depth, ``l_b = l_c = 0``, no DL
@@ -68,7 +70,8 @@ from ..metrics import (
 )
 from ..pipeline import DL_BMD, HOMOGRAPHY, NO_PRIOR, PLAIN_PRIOR, WITH_COR, Settings, Steps, deblur
 from ..solve.depth import estimate_depth
-from ..solve.latent import TV_WEIGHT, tv_deblur
+from ..solve.latent import fourier_preconditioner
+from ..solve.natural import HL_WEIGHT, hyper_laplacian_deblur
 from ..synth import Capture
 from .spec import BORDER, ORACLE_MAX_ITER, bench_settings, check_names, progress_fn
 
@@ -182,11 +185,11 @@ def nonblind_deblur(
     depth=None,
     poses=None,
     mdf=None,
-    tv_weight: float = TV_WEIGHT,
+    weight: float = HL_WEIGHT,
     max_iter: int = ORACLE_MAX_ITER,
     blurred=None,
 ) -> np.ndarray:
-    """Non-blind TV deblurring of one lens with the true model, parts replaced.
+    """Non-blind deblurring of one lens by the final step, with the true model, parts replaced.
 
     Parameters
     ----------
@@ -199,10 +202,10 @@ def nonblind_deblur(
         Default the lens's true depth.
     poses : (N, 3) radians, optional; mdf : (N,), optional
         Default the true MDF on the truth's pose grid.
-    tv_weight : float
-        TV weight for images in [0, 1] (default :data:`TV_WEIGHT`, S2f).
+    weight : float
+        Prior weight for images in [0, 1] (default :data:`HL_WEIGHT`).
     max_iter : int
-        ADMM iterations.
+        Most iterations per penalty of the final step (its ``inner_iter``).
     blurred : (H, W, 3) float32, optional
         Default the capture's blurred image of that lens.
 
@@ -212,10 +215,12 @@ def nonblind_deblur(
 
     Notes
     -----
-    The ADMM uses the operator's exact adjoint, not the fast approximate one
-    of the pipeline's latent step (:class:`dualdeblur.blur.WarpAdjoint`):
-    with a COR far from the optical centre (the unconstrained protocol) the
-    approximation is poor and the ADMM can diverge.
+    The step is the pipeline's final one
+    (:func:`dualdeblur.solve.natural.hyper_laplacian_deblur`) with the
+    operator's exact adjoint, not the fast approximate one of the pipeline
+    (:class:`dualdeblur.blur.WarpAdjoint`): with a COR far from the optical
+    centre (the unconstrained protocol) the approximation is poor and the
+    iteration can diverge.
     """
     t = _truth(capture)
     rig = capture.rig if cor is None else capture.rig.with_cor(cor)
@@ -224,7 +229,14 @@ def nonblind_deblur(
     mdf = getattr(t, f"mdf_{which}") if mdf is None else mdf
     op = LensBlur.from_rig(rig, which, depth, poses, mdf, cache_maps=True)
     b = getattr(capture, which) if blurred is None else blurred
-    return _rgb(tv_deblur(op, b, tv_weight=tv_weight, max_iter=max_iter))
+    x = hyper_laplacian_deblur(
+        op,
+        b,
+        weight=weight,
+        inner_iter=max_iter,
+        preconditioner=lambda rho: fourier_preconditioner(op, rho),
+    )
+    return _rgb(x)
 
 
 # ----------------------------------------------------------------------- methods
@@ -240,8 +252,8 @@ def method_blurred(capture: Capture, settings: Settings) -> Estimate:
 
 
 def method_oracle(capture: Capture, settings: Settings) -> Estimate:
-    """Non-blind TV deblurring with the true MDF, depth and COR (RGB, TV_WEIGHT)."""
-    out = {k: nonblind_deblur(capture, k, tv_weight=TV_WEIGHT) for k in LENSES}
+    """The final non-blind step with the true MDF, depth and COR (RGB)."""
+    out = {k: nonblind_deblur(capture, k) for k in LENSES}
     return _pair_estimate(capture, out["narrow"], out["wide"], settings)
 
 

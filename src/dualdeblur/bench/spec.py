@@ -74,10 +74,11 @@ REFERENCE_WIDTH = 370
 GRID_MARGIN = 2.0
 #: The same in the quick mode (smaller grid, faster).
 QUICK_GRID_MARGIN = 1.5
-#: ADMM iterations of the oracle's non-blind deblurring (tv_deblur's default).
-ORACLE_MAX_ITER = 20
-#: ADMM iterations of the non-blind runs of the figure experiments in their quick mode.
-QUICK_NONBLIND_MAX_ITER = 10
+#: Most iterations per penalty of the oracle's non-blind deblurring (the final
+#: step's default ``inner_iter``; it stops earlier when the image settles).
+ORACLE_MAX_ITER = 10
+#: The same for the non-blind runs of the figure experiments in their quick mode.
+QUICK_NONBLIND_MAX_ITER = 4
 
 
 # ----------------------------------------------------------------------- settings
@@ -394,7 +395,7 @@ class Experiment:
 
     @property
     def nonblind_max_iter(self) -> int:
-        """ADMM iterations of the non-blind runs (fewer in the quick mode)."""
+        """Most iterations per penalty of the non-blind runs (fewer in the quick mode)."""
         return QUICK_NONBLIND_MAX_ITER if self.quick else ORACLE_MAX_ITER
 
     def settings(self) -> Settings:
