@@ -352,6 +352,33 @@ def _check_finite(a: np.ndarray, what: str) -> None:
         raise ValueError(f"{what} has NaN or inf values; expected a finite image")
 
 
+def _problem(op, blurred, x0) -> tuple[np.ndarray, np.ndarray]:
+    """Checked float64 copies of `blurred` and the start `x0` (default `blurred`).
+
+    Raises the one-line errors of the non-blind solvers: an operator without
+    ``forward``/``adjoint``, an operator for another image size, NaN or inf,
+    a start of another shape.
+    """
+    _check_operator(op)
+    b = _float_array(blurred, "blurred").astype(np.float64)
+    _check_finite(b, "blurred")
+    op_shape = getattr(op, "shape", None)
+    if op_shape is not None and tuple(op_shape) != b.shape[:2]:
+        raise ValueError(
+            f"operator is for {tuple(op_shape)} (H, W) images but blurred has shape {b.shape}; "
+            "use the operator of this lens at this scale"
+        )
+    if x0 is None:
+        x = b.copy()
+    else:
+        x = np.asarray(x0, dtype=np.float64)
+        if x.shape != b.shape:
+            raise ValueError(f"x0 must have the shape of blurred {b.shape}, got {x.shape}")
+        _check_finite(x, "x0")
+        x = x.copy()
+    return b, x
+
+
 def tv_deblur(
     op: BlurOperator,
     blurred,
@@ -457,23 +484,7 @@ def tv_deblur(
     starts as the projection of ``grad x0`` onto the balls of radius
     ``lambda / rho`` (the dual of a converged solution), else at 0.
     """
-    _check_operator(op)
-    b = _float_array(blurred, "blurred").astype(np.float64)
-    _check_finite(b, "blurred")
-    op_shape = getattr(op, "shape", None)
-    if op_shape is not None and tuple(op_shape) != b.shape[:2]:
-        raise ValueError(
-            f"operator is for {tuple(op_shape)} (H, W) images but blurred has shape {b.shape}; "
-            "use the operator of this lens at this scale"
-        )
-    if x0 is None:
-        x = b.copy()
-    else:
-        x = np.asarray(x0, dtype=np.float64)
-        if x.shape != b.shape:
-            raise ValueError(f"x0 must have the shape of blurred {b.shape}, got {x.shape}")
-        _check_finite(x, "x0")
-        x = x.copy()
+    b, x = _problem(op, blurred, x0)
     lam = float(tv_weight)
     if not (np.isfinite(lam) and lam >= 0):
         raise ValueError(f"tv_weight must be finite and >= 0, got {tv_weight}")

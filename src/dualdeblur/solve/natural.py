@@ -46,9 +46,7 @@ import numpy as np
 
 from ..operators import BlurOperator
 from .latent import (
-    _check_finite,
-    _check_operator,
-    _float_array,
+    _problem,
     conjugate_gradient,
     gradient,
     gradient_adjoint,
@@ -283,23 +281,7 @@ def hyper_laplacian_deblur(
     ``phi(g) = min_w weight |w|^p + beta/2 (w - g)^2``, the Moreau envelope of
     the prior: ``weight |g|^p`` smoothed near ``g = 0``.
     """
-    _check_operator(op)
-    b = _float_array(blurred, "blurred").astype(np.float64)
-    _check_finite(b, "blurred")
-    op_shape = getattr(op, "shape", None)
-    if op_shape is not None and tuple(op_shape) != b.shape[:2]:
-        raise ValueError(
-            f"operator is for {tuple(op_shape)} (H, W) images but blurred has shape {b.shape}; "
-            "use the operator of this lens at this scale"
-        )
-    if x0 is None:
-        x = b.copy()
-    else:
-        x = np.asarray(x0, dtype=np.float64)
-        if x.shape != b.shape:
-            raise ValueError(f"x0 must have the shape of blurred {b.shape}, got {x.shape}")
-        _check_finite(x, "x0")
-        x = x.copy()
+    b, x = _problem(op, blurred, x0)
     p = float(exponent)
     if not (0.0 < p <= 1.0):
         raise ValueError(f"exponent must be in (0, 1], got {exponent}")
