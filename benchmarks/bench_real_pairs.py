@@ -20,7 +20,10 @@ Methods: DL-BMD (``dualdeblur.pipeline.deblur``, the default settings,
 grid ``2 x --blur-px``, COR starting at 0, the true rig) and the uniform L0
 baseline on each view alone (``l0_blind_deblur``, kernel side
 ``2 x blur + 1``, odd). Scores: grey PSNR of the left view (8 px border),
-as written and after the best translation (``psnr_aligned``), and the time.
+as written and after the best translation (``psnr_aligned``), the time, and
+the left view's depth RMSE against the truth (Middlebury's disparity, or
+the plane) of the depth step on the sharp pair, on the blurred pair and of
+DL-BMD's result.
 
 Usage::
 
@@ -43,9 +46,10 @@ from dualdeblur.baselines import l0_blind_deblur
 from dualdeblur.blur import LensBlur
 from dualdeblur.camera import Lens, Rig
 from dualdeblur.colour import grey
-from dualdeblur.data import MOTORCYCLE_CALIBRATION
+from dualdeblur.data import MOTORCYCLE_CALIBRATION, depth_from_disparity
 from dualdeblur.metrics import psnr, psnr_aligned
 from dualdeblur.pipeline import Settings, deblur
+from dualdeblur.solve.depth import estimate_depth
 from dualdeblur.synth import render_view
 from dualdeblur.trajectory import scale_to_blur, shake_trajectory
 
@@ -89,20 +93,26 @@ def _rig(w: int, h: int, scale: float) -> Rig:
 
 
 def make_pair(name: str, size: tuple[int, int]):
-    """Sharp left / right views (float32 RGB) and the rig."""
+    """Sharp left / right views (float32 RGB), the rig and the left view's true depth.
+
+    The depth is (H, W) float32 metres, NaN where Middlebury has no disparity.
+    """
     w, h = size
     if name == "motorcycle":
-        left, right, _ = skdata.stereo_motorcycle()
+        left, right, disp = skdata.stereo_motorcycle()
         scale = w / left.shape[1]
+        cal = MOTORCYCLE_CALIBRATION
+        z = depth_from_disparity(disp, cal["focal_px"], cal["baseline_m"], cal["doffs_px"])
+        z = cv2.resize(z.astype(np.float32), (w, h), interpolation=cv2.INTER_NEAREST)
         left = cv2.resize(_float(left), (w, h), interpolation=cv2.INTER_AREA)
         right = cv2.resize(_float(right), (w, h), interpolation=cv2.INTER_AREA)
-        return left, right, _rig(w, h, scale)
+        return left, right, _rig(w, h, scale), z
     img = _fit(_float(getattr(skdata, name)()), w, h)
     rig = _rig(w, h, w / 741.0)
     depth = np.full((h, w), PLANE_DEPTH_M, np.float64)
     # the left view is the source (its own lens, baseline 0), the right one rendered
     right, _, _ = render_view(img, depth, rig.narrow.K, rig.wide, -rig.baseline)
-    return img, right.astype(np.float32), rig
+    return img, right.astype(np.float32), rig, depth.astype(np.float32)
 
 
 def shake_kernel(rig: Rig, blur_px: float, seed: int) -> np.ndarray:
@@ -142,7 +152,7 @@ def main(argv=None) -> int:
     ks = 2 * int(round(args.blur_px)) + 1
     rows = []
     for name in args.pairs.split(","):
-        left, right, rig = make_pair(name, size)
+        left, right, rig, truth_z = make_pair(name, size)
         for seed in args.seed:
             kernel = shake_kernel(rig, args.blur_px, seed)
             rng = np.random.default_rng(seed)
@@ -155,11 +165,19 @@ def main(argv=None) -> int:
             t_l0 = time.perf_counter() - t
             b, dl, lz = _scores(bl, left), _scores(res.narrow, left), _scores(l0, left)
             rows.append((b, dl, lz))
+            z = {
+                "sharp": estimate_depth(left, right, rig).narrow,
+                "blurred": estimate_depth(bl, br, rig).narrow,
+                "dl-bmd": res.depth_narrow,
+            }
+            ok = np.isfinite(truth_z)
+            ok[:BORDER], ok[-BORDER:], ok[:, :BORDER], ok[:, -BORDER:] = False, False, False, False
+            rmse = {k: float(np.sqrt(np.mean((v[ok] - truth_z[ok]) ** 2))) for k, v in z.items()}
             print(
                 f"{name} seed {seed}: blurred {b[0]:.2f} (aligned {b[1]:.2f}); "
                 f"DL-BMD {dl[0]:.2f} (aligned {dl[1]:.2f}) {t_dl:.1f} s; "
                 f"L0 {lz[0]:.2f} (aligned {lz[1]:.2f}) {t_l0:.1f} s; "
-                f"median depth {np.median(res.depth_narrow):.2f} m",
+                "depth RMSE (m) " + ", ".join(f"{k} {v:.3f}" for k, v in rmse.items()),
                 flush=True,
             )
     m = np.mean(np.array(rows), axis=0)
