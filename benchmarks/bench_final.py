@@ -32,6 +32,7 @@ Usage::
     python benchmarks/bench_final.py [--scenes motorcycle,layers-coffee]
         [--seeds 0,1] [--size 370x250] [--blur-px 15] [--lenses narrow,wide]
         [--colour grey,rgb] [--weights 1e-3,2e-3,5e-3] [--exponents 0.5,0.67,0.8]
+        [--beta-start B] [--beta-max B] [--inner-iter N] [--cg-iter N] [--tol T]
         [--no-tv] [--exact] [--uniform [--no-irls]]
 """
 
@@ -189,6 +190,7 @@ def main(argv=None) -> int:
     p.add_argument("--colour", default="grey,rgb")
     p.add_argument("--weights", default=f"{HL_WEIGHT:g}")
     p.add_argument("--exponents", default=f"{HL_EXPONENT:g}")
+    p.add_argument("--beta-start", type=float, default=None)
     p.add_argument("--beta-max", type=float, default=None)
     p.add_argument("--inner-iter", type=int, default=None)
     p.add_argument("--cg-iter", type=int, default=None)
@@ -208,6 +210,7 @@ def main(argv=None) -> int:
     args.hl_kwargs = {
         key: val
         for key, val in (
+            ("beta_start", args.beta_start),
             ("beta_max", args.beta_max),
             ("inner_iter", args.inner_iter),
             ("cg_iter", args.cg_iter),

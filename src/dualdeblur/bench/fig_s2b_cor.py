@@ -61,7 +61,7 @@ def cor_sensitivity(
         (:data:`~dualdeblur.bench.spec.QUICK_SIZE` with ``quick``).
     quick : bool
         Three offsets, tiny images,
-        :data:`~dualdeblur.bench.spec.QUICK_NONBLIND_MAX_ITER` ADMM iterations
+        :data:`~dualdeblur.bench.spec.QUICK_NONBLIND_MAX_ITER` iterations per penalty
         (also in the other figure experiments' quick modes).
     offsets_cm : sequence of float, optional
         COR displacements in centimetres; default :data:`COR_OFFSETS_CM`.

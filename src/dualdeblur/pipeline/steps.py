@@ -303,30 +303,25 @@ def centre_mdfs(state: State) -> np.ndarray:
     return shift
 
 
-def centre_output(state: State, reference: str = "narrow") -> np.ndarray:
-    """Move the latent images to the output pose: the reference lens's mean pose.
+def centre_output(state: State) -> np.ndarray:
+    """Move the latent images to the output pose: the narrow lens's mean pose.
 
     The output pose (docs/model.md "The output pose") is the
-    exposure-weighted mean pose of the reference lens's motion, the centroid
+    exposure-weighted mean pose of the narrow lens's motion, the centroid
     ``c = sum_p w_p p`` of its MDF; the simulator's sharp views sit there
     too. Both lenses' latent images (bicubic) and depth maps (nearest) are
     warped by ``c`` and the caller moves the poses by ``-c``, so that
-    ``sum_p w_p W_p L`` is unchanged to first order and the reference MDF's
+    ``sum_p w_p W_p L`` is unchanged to first order and the narrow MDF's
     mean pose becomes the identity. Both lenses move by the same pose, so
-    with unequal windows the other lens's MDF keeps its offset and the two
+    with unequal windows the wide MDF keeps its offset and the two
     results stay in one frame.
-
-    Parameters
-    ----------
-    state : State
-    reference : {"narrow", "wide"}
 
     Returns
     -------
     (3,) float ndarray
         The pose ``c`` (radians).
     """
-    c = state.mdf[reference] @ state.grid.poses
+    c = state.mdf["narrow"] @ state.grid.poses
     if np.any(c):
         _warp_views(state, c, cv2.INTER_CUBIC)
     return c
