@@ -4,16 +4,16 @@ The capture is the motorcycle scene, narrow-wide, ``--blur-px`` (30) px of
 largest blur on the narrow lens, seed 0 (``make_capture``); the bundled scene
 is enlarged (bicubic, nearest for depth) by the smallest whole factor that the
 simulator accepts for the view size (4 for 1280x720; ``make_capture(...,
-enlarge=True)``). Every run is a
-fresh subprocess (so ``ru_maxrss`` is its own peak memory) that simulates the
-capture, then times ``dualdeblur.deblur`` with the default settings (or
-``--settings``). Prints, per run and as the median over ``--repeat`` runs, the
-wall time, the peak resident memory, the time of every stage summed over all
-scales (COR, depth, MDF, latent; supplement S2f reports these for its MATLAB
-code) and of the final scale's last iteration, and a host check before and
-after each run (:func:`host_check_ms`: the machine is shared, and its pace
-varies by a third). The deblurring's progress
-lines go to stderr as it runs.
+enlarge=True)``). A subprocess simulates the capture once; then every run is a
+fresh subprocess (so ``ru_maxrss`` is the deblurring's own peak memory, the
+simulator's not counted) that loads it and times ``dualdeblur.deblur`` with the
+default settings (or ``--settings``). Prints, per run and as the median over
+``--repeat`` runs, the wall time, the peak resident memory, the time of every
+stage summed over all scales (COR, depth, MDF, latent; supplement S2f reports
+these for its MATLAB code) and of the final scale's last iteration, and a host
+check before and after each run (:func:`host_check_ms`: the machine is shared,
+and its pace varies by a third). The deblurring's progress lines go to stderr
+as it runs.
 
 Usage::
 
@@ -34,11 +34,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import pickle
 import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -84,15 +87,8 @@ def host_check_ms() -> float:
     return 1e3 * statistics.median(times[1:])
 
 
-def child(size, blur_px, settings_json) -> dict:
-    """One timed run in this process: simulate the capture, deblur it, report (a dict)."""
-    options = json.loads(settings_json)
-    allocator = options.pop("allocator", "tuned")
-    if allocator not in ("tuned", "default"):
-        raise ValueError(f"allocator must be 'tuned' or 'default', got {allocator!r}")
-    if allocator == "tuned":  # as the dualdeblur command does at start
-        tune_allocator()
-    check_before = host_check_ms()
+def simulate_to(path, size, blur_px) -> None:
+    """Simulate the bench's capture and pickle ``(narrow, wide, rig)`` to ``path``."""
     cap = make_capture(
         load_scene("motorcycle"),
         config="narrow-wide",
@@ -101,6 +97,21 @@ def child(size, blur_px, settings_json) -> dict:
         blur_px=blur_px,
         enlarge=True,
     )
+    with open(path, "wb") as fh:
+        pickle.dump((cap.narrow, cap.wide, cap.rig), fh, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def child(capture_path, blur_px, settings_json) -> dict:
+    """One timed run in this process: load the capture, deblur it, report (a dict)."""
+    options = json.loads(settings_json)
+    allocator = options.pop("allocator", "tuned")
+    if allocator not in ("tuned", "default"):
+        raise ValueError(f"allocator must be 'tuned' or 'default', got {allocator!r}")
+    if allocator == "tuned":  # as the dualdeblur command does at start
+        tune_allocator()
+    check_before = host_check_ms()
+    with open(capture_path, "rb") as fh:
+        narrow, wide, rig = pickle.load(fh)
     settings = Settings(**{"max_blur_px": blur_px, **options})
     rss_before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t0 = time.perf_counter()
@@ -108,13 +119,13 @@ def child(size, blur_px, settings_json) -> dict:
     def say(msg):  # progress on stderr, which the parent passes through
         print(f"  [{time.perf_counter() - t0:7.1f} s] {msg}", file=sys.stderr, flush=True)
 
-    rig = cap.rig.with_cor(np.zeros(3))  # blind: the COR starts at the optical centre
-    res = deblur(cap.narrow, cap.wide, rig, settings=settings, progress=say)
+    rig = rig.with_cor(np.zeros(3))  # blind: the COR starts at the optical centre
+    res = deblur(narrow, wide, rig, settings=settings, progress=say)
     wall = time.perf_counter() - t0
     return {
         "wall_s": wall,
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "rss_after_simulation_mb": rss_before,
+        "rss_after_loading_mb": rss_before,
         "stages_s": {k: float(v) for k, v in res.timings.items()},
         "final_iteration_s": {k: float(v) for k, v in res.final_timings.items()},
         "n_poses": int(len(res.poses)),
@@ -152,10 +163,14 @@ def main(argv=None):
         "the same round, so that the machine's swings cancel",
     )
     ap.add_argument("--json", default=None, help="also write the runs to this file")
-    ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--simulate-to", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.simulate_to:
+        simulate_to(args.simulate_to, args.size, args.blur_px)
+        return 0
     if args.child:
-        print(json.dumps(child(args.size, args.blur_px, args.settings[0])))
+        print(json.dumps(child(args.child, args.blur_px, args.settings[0])))
         return 0
     if args.repeat < 1:
         ap.error("--repeat must be >= 1")
@@ -168,6 +183,13 @@ def main(argv=None):
             ap.error(f"--settings must be JSON objects, got {text!r}")
         if options.get("allocator", "tuned") not in ("tuned", "default"):
             ap.error(f"--settings: allocator must be 'tuned' or 'default', got {text!r}")
+    size = f"{args.size[0]}x{args.size[1]}"
+    tmp = tempfile.TemporaryDirectory(prefix="bench_speed_")
+    capture = str(Path(tmp.name) / "capture.pkl")
+    t = time.perf_counter()
+    sim = [sys.executable, __file__, "--simulate-to", capture, "--size", size]
+    subprocess.run([*sim, "--blur-px", str(args.blur_px)], check=True)
+    print(f"capture {size}, {args.blur_px:g} px simulated in {time.perf_counter() - t:.1f} s")
     runs = {text: [] for text in args.settings}
     ratios = {text: [] for text in args.settings[1:]}
     for i in range(args.repeat):
@@ -176,8 +198,7 @@ def main(argv=None):
                 sys.executable,
                 __file__,
                 "--child",
-                "--size",
-                f"{args.size[0]}x{args.size[1]}",
+                capture,
                 "--blur-px",
                 str(args.blur_px),
                 "--settings",
@@ -216,6 +237,7 @@ def main(argv=None):
     if args.json:
         with open(args.json, "w") as fh:
             json.dump({"runs": runs, "median": summary}, fh, indent=1)
+    tmp.cleanup()
     return 0
 
 

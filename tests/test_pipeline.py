@@ -144,6 +144,67 @@ def test_a_large_pair_is_estimated_on_the_small_levels_and_deblurred_once_at_ful
     np.testing.assert_array_equal(a.narrow, b.narrow)
 
 
+def test_the_final_pass_runs_its_own_number_of_admm_iterations(monkeypatch):
+    import dualdeblur.pipeline.steps as steps_module
+
+    calls = []
+    real = steps_module.tv_deblur
+
+    def recording(op, blurred, **kw):
+        calls.append((blurred.shape, kw["max_iter"]))
+        return real(op, blurred, **kw)
+
+    monkeypatch.setattr(steps_module, "tv_deblur", recording)
+    cap = _capture()  # 64x48
+    s = Settings(
+        n_scales=2,
+        iterations=1,
+        max_blur_px=6,
+        max_blind_pixels=64 * 48 // 2,
+        latent_max_iter=3,
+        final_pass_latent_iter=2,
+    )
+    deblur(cap.narrow, cap.wide, cap.rig, settings=s)
+    blind = [it for shape, it in calls if shape[:2] != (48, 64)]
+    final = [it for shape, it in calls if shape[:2] == (48, 64)]
+    assert blind == [3, 3] and final == [2, 2]
+
+
+def test_the_rgb_step_with_the_patch_blur_solves_channel_by_channel(monkeypatch):
+    # with the patch-wise blur (maps over the cache's bytes) the RGB latent step solves
+    # each channel alone, a third of the solver's memory; per-channel TV makes them
+    # separate problems, so the joint solve gives the same image up to CG's shared steps
+    import dualdeblur.pipeline.steps as steps_module
+    from dualdeblur.patchblur import PatchBlur
+    from dualdeblur.solve.latent import fourier_preconditioner, tv_deblur
+
+    shapes = []
+    real = steps_module.tv_deblur
+
+    def recording(op, blurred, **kw):
+        shapes.append((type(op).__name__, blurred.shape))
+        return real(op, blurred, **kw)
+
+    monkeypatch.setattr(steps_module, "tv_deblur", recording)
+    monkeypatch.setattr(steps_module, "MAP_CACHE_BYTES", 0)
+    cap = _capture()
+    s = Settings(n_scales=1, iterations=1, rgb_iterations=1, max_blur_px=6)
+    deblur(cap.narrow, cap.wide, cap.rig, settings=s)
+    assert shapes == [("PatchBlur", (48, 64))] * 6  # two lenses x three channels
+
+    t = cap.truth
+    op = LensBlur.from_rig(cap.rig, "narrow", t.depth_narrow, t.poses, t.mdf_narrow)
+    blur = PatchBlur(op)
+    kw = dict(tv_weight=0.005, max_iter=6, cg_iter=1)
+    kw["preconditioner"] = lambda rho: fourier_preconditioner(op, rho)
+    joint = tv_deblur(blur, cap.narrow, x0=cap.narrow, **kw)
+    alone = np.stack(
+        [tv_deblur(blur, cap.narrow[..., c], x0=cap.narrow[..., c], **kw) for c in range(3)],
+        axis=-1,
+    )
+    assert 10 * np.log10(1 / np.mean((joint - alone) ** 2)) > 45
+
+
 # ----------------------------------------------------------------------- strategies
 def test_homography_steps_estimate_no_depth():
     cap = _capture()
@@ -377,6 +438,7 @@ BAD_SETTINGS = [
     ("latent_cg_iter", True, r"latent_cg_iter must be an integer >= 1, got True"),
     ("latent_pose_merge", 0.5, r"latent_pose_merge must be a finite number in \[1, inf\)"),
     ("max_blind_pixels", 0, r"max_blind_pixels must be an integer >= 1 or None, got 0"),
+    ("final_pass_latent_iter", 0, r"final_pass_latent_iter must be an integer >= 1 or None"),
     ("seed", -1, r"seed must be an integer >= 0, got -1"),
 ]
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -165,7 +165,10 @@ def deblur(
     if final_pass:  # the MDFs of the working scale, one depth and one RGB latent step
         state = _start_scale(state, images, rig, 1, 1.0, settings, steps)
         state.rgb = True
-        run(("depth", "latent"), 1, 1, settings.for_scale(1, rig))
+        final = settings.for_scale(1, rig)
+        if settings.final_pass_latent_iter is not None:
+            final = replace(final, latent_max_iter=settings.final_pass_latent_iter)
+        run(("depth", "latent"), 1, 1, final)
     t = time.perf_counter()
     c = centre_output(state)
     timings["centre"] = time.perf_counter() - t

@@ -19,7 +19,13 @@ from ..solve.depth import DEFAULT_DEPTH_BOUNDS
 from ..solve.latent import TV_WEIGHT
 from ..solve.mdf import ALPHA_BASE, TIKHONOV_THRESHOLD, TIKHONOV_WEIGHT
 
-__all__ = ["INTERMEDIATE_TV_WEIGHT", "MAX_BLIND_PIXELS", "Settings", "settings_dict"]
+__all__ = [
+    "FINAL_PASS_LATENT_ITER",
+    "INTERMEDIATE_TV_WEIGHT",
+    "MAX_BLIND_PIXELS",
+    "Settings",
+    "settings_dict",
+]
 
 #: TV weight of the grey intermediate latent images of the coarser scales
 #: (ours): a stronger prior there gives the MDF step cleaner edges.
@@ -28,6 +34,11 @@ INTERMEDIATE_TV_WEIGHT = 0.02
 #: Pixels of the blind loop's finest level (ours): larger pairs are estimated
 #: below it and deblurred once at full size (:attr:`Settings.max_blind_pixels`).
 MAX_BLIND_PIXELS = 250_000
+
+#: ADMM iterations of the final pass's latent step (ours): it starts from the
+#: working level's latent images, upsampled, and more iterations cost time
+#: without a gain in PSNR (docs/experiments/speed.md, 2026-12-17).
+FINAL_PASS_LATENT_ITER = 6
 
 
 @dataclass(frozen=True)
@@ -100,6 +111,9 @@ class Settings:
         larger pair is then deblurred once at full size with the estimated
         MDFs (one depth step and one RGB latent step, the *final pass*).
         ``None``: every level, up to full size.
+    final_pass_latent_iter : int or None
+        ADMM iterations of the final pass's latent step (it starts from the
+        working level's latent images, upsampled); ``None``: ``latent_max_iter``.
     seed : int
         Seed of the MDF step's pixel subsampling.
     """
@@ -127,6 +141,7 @@ class Settings:
     latent_cg_iter: int = 1
     latent_pose_merge: float = 2.0
     max_blind_pixels: int | None = MAX_BLIND_PIXELS
+    final_pass_latent_iter: int | None = FINAL_PASS_LATENT_ITER
     seed: int = 0
 
     def __post_init__(self):
@@ -141,7 +156,8 @@ class Settings:
             _check_int(self, name, lo=1)
         _check_int(self, "support_dilation", lo=0)
         _check_int(self, "seed", lo=0)
-        for name in ("final_iterations", "max_poses", "max_blind_pixels"):
+        optional = ("final_iterations", "max_poses", "max_blind_pixels", "final_pass_latent_iter")
+        for name in optional:
             if getattr(self, name) is not None:
                 _check_int(self, name, lo=1, none="or None")
         _check_real(self, "scale_factor", lo=0, hi=1, closed="()")

@@ -228,19 +228,23 @@ def latent_step(state: State, settings: Settings) -> None:
         # the maps of one scale's operators recycle the same memory (MapPool)
         lens_op = lens_operator(state, k, poses, mdf, cache=True, active=True, pool=state.pool)
         weight = settings.tv_weight if state.rgb else settings.tv_weight_intermediate
-        state.latent[k] = np.clip(
-            tv_deblur(
-                latent_blur(lens_op),
-                blurred,
-                tv_weight=weight,
-                x0=x0,
-                max_iter=settings.latent_max_iter,
-                cg_iter=settings.latent_cg_iter,
-                preconditioner=partial(fourier_preconditioner, lens_op),
-            ),
-            0,
-            1,
-        ).astype(np.float32)
+        blur = latent_blur(lens_op)
+        solve = partial(
+            tv_deblur,
+            blur,
+            tv_weight=weight,
+            max_iter=settings.latent_max_iter,
+            cg_iter=settings.latent_cg_iter,
+            preconditioner=partial(fourier_preconditioner, lens_op),
+        )
+        if blurred.ndim == 3 and isinstance(blur, PatchBlur):
+            # per-channel TV: the channels are separate problems, and one at a time the
+            # solver holds a third of the memory (PatchBlur blurs per channel anyway)
+            channels = [solve(blurred[..., c], x0=x0[..., c]) for c in range(blurred.shape[2])]
+            latent = np.stack(channels, axis=-1)
+        else:
+            latent = solve(blurred, x0=x0)
+        state.latent[k] = np.clip(latent, 0, 1).astype(np.float32)
         lens_op.release()
 
 
