@@ -1,21 +1,24 @@
 """Accuracy and speed of the depth step (:func:`dualdeblur.solve.depth.estimate_depth`).
 
-For each bundled scene, a capture is simulated with
-``simulate(scene.image, scene.depth, config=..., rng=0, noise=0)`` and depth is
-estimated from the sharp pair (``cap.truth.narrow`` / ``cap.truth.wide``) and
-from the blurred pair (``cap.narrow`` / ``cap.wide``), for every flow method.
-Errors are against ``cap.truth.depth_narrow`` over the pixels not flagged in
-``cap.truth.masks["disoccluded_narrow"]``: RMSE (m), median absolute error (m)
-and median relative error; time is the median of ``--repeat`` calls of the
-whole step (flow, conversion, median filter, wide depth).
+For each bundled scene, config and seed, a capture is simulated with
+``simulate(scene.image, scene.depth, config=..., rng=seed, noise=0)`` and depth
+is estimated from the sharp pair (``cap.truth.narrow`` / ``cap.truth.wide``)
+and from the blurred pair (``cap.narrow`` / ``cap.wide``) with every matcher.
+Errors of the narrow depth against ``cap.truth.depth_narrow`` over the pixels
+not in ``cap.truth.masks["disoccluded_narrow"]``: depth PSNR (dB, peak = the
+truth's range, :func:`dualdeblur.metrics.depth.depth_psnr`), RMSE (m), the
+bad-pixel ratio (relative error > 5 %) and the median absolute error (m); time
+is the median of ``--repeat`` calls of the whole step (flow, matching,
+conversion, median filter, wide depth).
 
 ``--scale`` runs the same at a coarser image scale (the source resized before
-simulating), where ``--min-size`` variants show the effect of
-``DIS_MIN_SIZE_PX`` (DIS on upsampled images).
+simulating), as the pipeline's coarse levels see it.
 
 Usage::
 
-    python benchmarks/bench_depth.py [--config narrow-wide] [--scale 1.0] [--repeat 3]
+    python benchmarks/bench_depth.py [--config narrow-wide narrow-narrow wide-wide]
+        [--seed 0 1] [--matcher sgbm flow] [--flow dis] [--dis-min-size 256]
+        [--scale 1.0] [--repeat 1] [--median-px 5] [--json rows.json]
 """
 
 from __future__ import annotations
@@ -28,72 +31,126 @@ import cv2
 import numpy as np
 
 from dualdeblur.data import SCENES, load_scene
-from dualdeblur.solve.depth import estimate_depth, flow_dis
+from dualdeblur.metrics.depth import bad_pixel_ratio, depth_psnr, depth_rmse
+from dualdeblur.solve.depth import (
+    DIS_MIN_SIZE_PX,
+    FLOW_METHODS,
+    MATCHERS,
+    estimate_depth,
+    flow_dis,
+)
 from dualdeblur.synth import simulate
 
-
-def methods(with_min_size: bool):
-    out = {
-        "dis-ultrafast": "dis-ultrafast",
-        "dis-fast": "dis-fast",
-        "dis-medium": "dis-medium",
-        "tvl1": "tvl1",
-    }
-    if with_min_size:
-        out["dis-medium/no-upsample"] = lambda a, b: flow_dis(a, b, min_size_px=0)
-        out["dis-fast/no-upsample"] = lambda a, b: flow_dis(a, b, preset="fast", min_size_px=0)
-    return out
+CONFIGS = ("narrow-wide", "narrow-narrow", "wide-wide")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default="narrow-wide")
-    ap.add_argument("--scale", type=float, default=1.0)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--median-px", type=int, default=5)
-    ap.add_argument("--json", default=None)
-    args = ap.parse_args(argv)
-    rows = []
-    print(f"config={args.config} scale={args.scale} median_px={args.median_px}")
-    print(
-        f"{'scene':17s} {'pair':5s} {'flow':24s} {'RMSE m':>7s} {'MedAE m':>8s} "
-        f"{'MedRel':>7s} {'ms':>7s}"
+    ap.add_argument("--config", nargs="+", default=list(CONFIGS), choices=CONFIGS)
+    ap.add_argument("--seed", nargs="+", type=int, default=[0, 1])
+    ap.add_argument("--matcher", nargs="+", default=["sgbm", "flow"], choices=MATCHERS)
+    ap.add_argument("--flow", default="dis", choices=FLOW_METHODS)
+    ap.add_argument(
+        "--dis-min-size",
+        type=int,
+        default=DIS_MIN_SIZE_PX,
+        help="DIS upsamples smaller images to this size (0: never; docs/depth.md)",
     )
-    for name in SCENES:
-        sc = load_scene(name)
-        img, dep = sc.image, sc.depth
-        if args.scale != 1.0:
-            h, w = dep.shape
-            size = (round(w * args.scale), round(h * args.scale))
-            img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
-            dep = cv2.resize(dep, size, interpolation=cv2.INTER_NEAREST)
-        cap = simulate(img, dep, config=args.config, rng=0, noise=0)
-        t = cap.truth
-        ok = ~t.masks["disoccluded_narrow"]
-        for pair, (n, w) in {"sharp": (t.narrow, t.wide), "blur": (cap.narrow, cap.wide)}.items():
-            for label, flow in methods(args.scale < 1.0).items():
-                times = []
-                for _ in range(args.repeat):
-                    t0 = time.perf_counter()
-                    est = estimate_depth(n, w, cap.rig, flow=flow, median_px=args.median_px)
-                    times.append(time.perf_counter() - t0)
-                err = (est.narrow - t.depth_narrow)[ok]
-                rel = np.abs(err) / t.depth_narrow[ok]
-                row = dict(
-                    scene=name,
-                    pair=pair,
-                    flow=label,
-                    size=list(t.narrow.shape[:2]),
-                    rmse_m=float(np.sqrt(np.mean(err**2))),
-                    medae_m=float(np.median(np.abs(err))),
-                    medrel=float(np.median(rel)),
-                    ms=1e3 * float(np.median(times)),
-                )
-                rows.append(row)
-                print(
-                    f"{name:17s} {pair:5s} {label:24s} {row['rmse_m']:7.3f} "
-                    f"{row['medae_m']:8.4f} {row['medrel']:7.3f} {row['ms']:7.1f}"
-                )
+    ap.add_argument("--scale", type=float, default=1.0)
+    ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--median-px", type=int, default=5)
+    ap.add_argument("--json", default=None, help="write every row to this file")
+    args = ap.parse_args(argv)
+    flow = args.flow
+    if args.dis_min_size != DIS_MIN_SIZE_PX:
+        if not flow.startswith("dis"):
+            ap.error(f"--dis-min-size needs a DIS flow, got --flow {flow}")
+        preset = "medium" if flow == "dis" else flow[4:]
+
+        def flow(a, b, preset=preset):
+            return flow_dis(a, b, preset=preset, min_size_px=args.dis_min_size)
+
+    rows = []
+    print(
+        f"seeds={args.seed} scale={args.scale} flow={args.flow} "
+        f"dis_min_size={args.dis_min_size} median_px={args.median_px} "
+        f"repeat={args.repeat}"
+    )
+    head = (
+        f"{'config':13s} {'scene':16s} {'seed':>4s} {'pair':5s} {'matcher':7s} "
+        f"{'PSNR dB':>7s} {'RMSE m':>7s} {'bad %':>6s} {'MedAE m':>8s} {'ms':>6s}"
+    )
+    print(head)
+    for config in args.config:
+        for name in SCENES:
+            sc = load_scene(name)
+            img, dep = sc.image, sc.depth
+            if args.scale != 1.0:
+                h, w = dep.shape
+                size = (round(w * args.scale), round(h * args.scale))
+                img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+                dep = cv2.resize(dep, size, interpolation=cv2.INTER_NEAREST)
+            for seed in args.seed:
+                cap = simulate(img, dep, config=config, rng=seed, noise=0)
+                t = cap.truth
+                ok = ~t.masks["disoccluded_narrow"]
+                pairs = {"sharp": (t.narrow, t.wide), "blur": (cap.narrow, cap.wide)}
+                for pair, (n, w) in pairs.items():
+                    for matcher in args.matcher:
+                        times = []
+                        for _ in range(max(1, args.repeat)):
+                            t0 = time.perf_counter()
+                            est = estimate_depth(
+                                n,
+                                w,
+                                cap.rig,
+                                flow=flow,
+                                matcher=matcher,
+                                median_px=args.median_px,
+                            )
+                            times.append(time.perf_counter() - t0)
+                        z, zt = est.narrow, t.depth_narrow
+                        row = dict(
+                            config=config,
+                            scene=name,
+                            seed=seed,
+                            pair=pair,
+                            matcher=matcher,
+                            size=list(zt.shape),
+                            psnr_db=depth_psnr(z, zt, mask=ok),
+                            rmse_m=depth_rmse(z, zt, mask=ok),
+                            bad=bad_pixel_ratio(z, zt, mask=ok),
+                            medae_m=float(np.median(np.abs(z - zt)[ok])),
+                            ms=1e3 * float(np.median(times)),
+                        )
+                        rows.append(row)
+                        print(
+                            f"{config:13s} {name:16s} {seed:4d} {pair:5s} {matcher:7s} "
+                            f"{row['psnr_db']:7.2f} {row['rmse_m']:7.3f} {100 * row['bad']:6.2f} "
+                            f"{row['medae_m']:8.4f} {row['ms']:6.1f}",
+                            flush=True,
+                        )
+    print("\nmean over seeds " + " ".join(map(str, args.seed)))
+    print(head.replace(" seed", "     "))
+    keys = sorted(
+        {(r["config"], r["scene"], r["pair"], r["matcher"]) for r in rows},
+        key=lambda k: (
+            CONFIGS.index(k[0]),
+            SCENES.index(k[1]),
+            k[2] != "sharp",
+            MATCHERS.index(k[3]),
+        ),
+    )
+    for key in keys:
+        sel = [r for r in rows if (r["config"], r["scene"], r["pair"], r["matcher"]) == key]
+        m = {
+            f: float(np.mean([r[f] for r in sel]))
+            for f in ("psnr_db", "rmse_m", "bad", "medae_m", "ms")
+        }
+        print(
+            f"{key[0]:13s} {key[1]:16s} {'':4s} {key[2]:5s} {key[3]:7s} {m['psnr_db']:7.2f} "
+            f"{m['rmse_m']:7.3f} {100 * m['bad']:6.2f} {m['medae_m']:8.4f} {m['ms']:6.1f}"
+        )
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(rows, fh, indent=1)

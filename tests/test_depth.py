@@ -271,3 +271,54 @@ def test_other_bad_arguments(small_rig):
         wide_from_narrow_depth(-np.ones((48, 64)), small_rig)
     with pytest.raises(ValueError, match="no finite value"):
         wide_from_narrow_depth(np.full((48, 64), np.nan), small_rig)
+
+
+# ----------------------------------------------------------------------- matchers
+def test_depth_estimate_confidence_defaults_and_flow_confidence():
+    z = np.ones((2, 3), np.float32)
+    est = DepthEstimate(z, z, z > 0, z)  # built without the newer fields
+    assert est.confidence is None
+    rig = equal_rig()
+    img = texture(48, 64, seed=6)
+    flow = estimate_depth(shift(img, 1.6, 0), img, rig, matcher="flow")
+    assert flow.confidence.shape == (48, 64) and flow.confidence.dtype == np.float32
+    assert np.all(flow.confidence == 1.0)
+
+
+@pytest.mark.parametrize("baseline", [(0.02, 0, 0), (-0.02, 0, 0), (0, 0.02, 0)])
+def test_sgbm_fronto_parallel_plane_gives_its_depth(baseline):
+    rig = equal_rig(baseline)
+    d = rig.narrow.focal_px * np.asarray(baseline[:2]) / 1.0  # 1.6 px
+    wide = texture(48, 64, seed=4)
+    est = estimate_depth(shift(wide, d[0], d[1]), wide, rig, matcher="sgbm")
+    inner = np.s_[6:-6, 6:-6]
+    assert np.median(est.narrow[inner]) == pytest.approx(1.0, rel=0.03)
+    assert np.median(est.disparity[inner]) == pytest.approx(1.6, abs=0.05)
+    assert np.median(est.confidence[inner]) > 0.9
+    assert abs(est.cross_baseline_px) < 0.2  # still measured by the flow
+
+
+def test_sgbm_swapped_images_give_far_depths():
+    img, dep = two_layer_scene()
+    cap = simulate(img, dep, config="narrow-narrow", rng=0, noise=0)
+    t = cap.truth
+    swapped = estimate_depth(t.wide, t.narrow, cap.rig, depth_bounds=(0.1, 50.0), matcher="sgbm")
+    # the flow's disparities are negative: the search sits at the far bound (the scene
+    # is at 1-2 m; the weighted median averages the bound's 0.03-0.07 px: ~20 m)
+    assert np.median(swapped.narrow) > 10.0
+    assert np.all(swapped.narrow <= 50.0)
+
+
+def test_auto_matcher_is_sgbm_on_large_images_and_the_flow_on_small_ones():
+    from dualdeblur.solve.depth import SGBM_MIN_SIDE_PX
+
+    rig = equal_rig()
+    img = texture(48, 64, seed=6)
+    small = [estimate_depth(shift(img, 1.6, 0), img, rig, matcher=m) for m in ("auto", "flow")]
+    np.testing.assert_array_equal(small[0].narrow, small[1].narrow)
+    big_rig = equal_rig(w=SGBM_MIN_SIDE_PX, h=80)
+    big = texture(80, SGBM_MIN_SIDE_PX, seed=6)
+    pair = (shift(big, 1.6, 0), big, big_rig)
+    auto, sgbm = (estimate_depth(*pair, matcher=m) for m in ("auto", "sgbm"))
+    np.testing.assert_array_equal(auto.narrow, sgbm.narrow)
+    np.testing.assert_array_equal(auto.confidence, sgbm.confidence)

@@ -5,6 +5,10 @@ narrow view with the homography ``K_w K_n^-1``, the optical flow between the
 narrow image and that warped wide image is taken along the baseline as the
 disparity, and ``Z = f_n |l_b| / d`` converts it to metres. A depth map for the
 wide view follows by splatting the narrow depth into the wide view.
+By default (``matcher="auto"``) semi-global matching along the baseline
+(:mod:`dualdeblur.solve.stereo`), which keeps depth edges, replaces the flow's
+disparity on images of at least :data:`SGBM_MIN_SIDE_PX` pixels on their
+longer side; the flow then only bounds its search range (docs/depth.md).
 
 Conventions
 -----------
@@ -43,13 +47,17 @@ from skimage.registration import optical_flow_tvl1
 from ..camera import Rig
 from ..colour import grey
 from ..geometry import splat_depth
+from .stereo import match_sgbm
 
 __all__ = [
     "DEFAULT_DEPTH_BOUNDS",
     "DEFAULT_DIS_PRESET",
     "DIS_PRESETS",
     "FLOW_METHODS",
+    "MATCHERS",
     "MISREGISTRATION_PX",
+    "SGBM_MIN_SIDE_PX",
+    "SGBM_RANGE_MARGIN_PX",
     "DepthEstimate",
     "cross_baseline_shift",
     "disparity_from_flow",
@@ -90,6 +98,21 @@ MISREGISTRATION_PX = 1.0
 #: Names accepted by ``estimate_depth(flow=...)``.
 FLOW_METHODS = ("dis", "dis-medium", "dis-fast", "dis-ultrafast", "tvl1")
 
+#: Names accepted by ``estimate_depth(matcher=...)``: ``"sgbm"`` semi-global
+#: matching along the baseline (:func:`dualdeblur.solve.stereo.match_sgbm`),
+#: the flow only bounding its search; ``"flow"`` the flow's own disparity;
+#: ``"auto"`` (the default) ``"sgbm"`` on images of at least
+#: :data:`SGBM_MIN_SIDE_PX` on their longer side, ``"flow"`` on smaller ones.
+MATCHERS = ("auto", "sgbm", "flow")
+#: Longer side (pixels) of the narrow image from which ``matcher="auto"`` uses
+#: semi-global matching: on smaller images (the blind loop's coarse levels) it
+#: is no better than the flow, and worse on wide-wide (docs/experiments/depth.md).
+SGBM_MIN_SIDE_PX = 256
+#: Margin (pixels) added on both sides of the flow's 0.5-99.5 % disparity range
+#: to make the SGBM search range (below, the range ends at the larger of
+#: ``d_0.5 - margin`` and ``d_0.5 / 1.5``).
+SGBM_RANGE_MARGIN_PX = 2.0
+
 #: Flow callable: ``flow(I0, I1) -> (H, W, 2)`` float array of ``(dx, dy)`` in
 #: pixels with ``I0(y) = I1(y + flow(y))``; ``I0``, ``I1`` are (H, W) float32
 #: grey images in [0, 1].
@@ -121,6 +144,12 @@ class DepthEstimate:
         pose of its own window) are also shifted along the baseline, which
         stereo cannot tell from disparity; a shift across it above
         :data:`MISREGISTRATION_PX` flags such a pair. NaN if not measured.
+    confidence : (Hn, Wn) float32 ndarray in [0, 1], or None
+        How far the narrow depth can be trusted: with ``matcher="sgbm"`` the
+        share of left-right consistent matches in a Gaussian window
+        (``sigma = 1`` px; 0 inside occlusions, which are filled with the
+        background). All ones with ``matcher="flow"`` (not measured); None
+        when built by hand without it.
     """
 
     narrow: np.ndarray
@@ -128,6 +157,7 @@ class DepthEstimate:
     wide_measured: np.ndarray
     disparity: np.ndarray
     cross_baseline_px: float = math.nan
+    confidence: np.ndarray | None = None
 
 
 # ----------------------------------------------------------------------- checks
@@ -347,6 +377,7 @@ def estimate_depth(
     depth_bounds=DEFAULT_DEPTH_BOUNDS,
     median_px: int = 5,
     flow="dis",
+    matcher: str = "auto",
 ) -> DepthEstimate:
     """Depth of both views from the current latent images (DL-BMD depth step).
 
@@ -368,6 +399,17 @@ def estimate_depth(
         :data:`DEFAULT_DIS_PRESET`; ``"tvl1"`` scikit-image's TV-L1. A callable
         ``flow(I0, I1) -> (H, W, 2)`` gets grey float32 images in [0, 1] and
         must return ``(dx, dy)`` with ``I0(y) = I1(y + flow(y))``.
+    matcher : {"auto", "sgbm", "flow"}
+        ``"auto"`` (default): ``"sgbm"`` when the narrow image's longer side is
+        at least :data:`SGBM_MIN_SIDE_PX`, else ``"flow"``. ``"sgbm"``:
+        semi-global matching along the baseline with a left-right check,
+        occlusions filled with the background, a sub-pixel step and an
+        edge-aware weighted median (:func:`dualdeblur.solve.stereo.match_sgbm`);
+        the flow only sets its search range (its 0.5-99.5 % disparities
+        ± :data:`SGBM_RANGE_MARGIN_PX`, within the depth bounds) and
+        ``cross_baseline_px``. ``"flow"``: the flow's disparity itself (the
+        method before 2026-12; smooths across depth edges). docs/depth.md
+        compares them.
 
     Returns
     -------
@@ -375,13 +417,15 @@ def estimate_depth(
         ``narrow`` (Hn, Wn) and ``wide`` (Hw, Ww) float32 metres (finite,
         within bounds), ``wide_measured`` (Hw, Ww) bool, ``disparity``
         (Hn, Wn) float32 pixels (raw, along the baseline),
-        ``cross_baseline_px`` (the views' misregistration across it).
+        ``cross_baseline_px`` (the views' misregistration across it),
+        ``confidence`` (Hn, Wn) float32 in [0, 1].
 
     Raises
     ------
     ValueError
         Image sizes that contradict the rig, non-finite pixels, a rig without
-        baseline, bad bounds, an unknown flow method or an even ``median_px``.
+        baseline, bad bounds, an unknown flow method or matcher, or an even
+        ``median_px``.
 
     Notes
     -----
@@ -397,6 +441,8 @@ def estimate_depth(
     b = _baseline_xy(rig)
     median_px = _check_median(median_px)
     fn = _flow_fn(flow)
+    if matcher not in MATCHERS:
+        raise ValueError(f"matcher must be one of {', '.join(MATCHERS)}, got {matcher!r}")
     n_img = _check_image(narrow, rig, "narrow")
     w_img = _check_image(wide, rig, "wide")
 
@@ -408,6 +454,16 @@ def estimate_depth(
     disparity = disparity_from_flow(f, b)
 
     fb = rig.narrow.focal_px * float(np.hypot(*b))  # pixels * metres
+    if matcher == "auto":
+        matcher = "sgbm" if max(i0.shape) >= SGBM_MIN_SIDE_PX else "flow"
+    if matcher == "sgbm":
+        d_lo, d_hi = _sgbm_range(disparity, fb / far, fb / near)
+        match = match_sgbm(i0, grey(w_img), rig, (d_lo, d_hi))
+        disparity = match.disparity
+        confidence = cv2.GaussianBlur(match.consistent.astype(np.float32), (0, 0), 1.0)
+        confidence = np.clip(confidence, 0.0, 1.0)
+    else:
+        confidence = np.ones(i0.shape, np.float32)
     d = np.nan_to_num(disparity, nan=0.0, posinf=0.0, neginf=0.0)
     d = np.clip(d, fb / far, fb / near)
     z = (fb / d).astype(np.float32)
@@ -424,7 +480,24 @@ def estimate_depth(
         wide_measured=measured,
         disparity=disparity,
         cross_baseline_px=cross_baseline_shift(f, b),
+        confidence=confidence,
     )
+
+
+def _sgbm_range(disparity: np.ndarray, d_far: float, d_near: float) -> tuple[float, float]:
+    """SGBM search range (pixels) from the flow's disparity, within ``[d_far, d_near]``."""
+    d = disparity[np.isfinite(disparity)]
+    if d.size == 0:
+        return d_far, d_near
+    lo_q, hi_q = np.percentile(d, [0.5, 99.5])
+    # below, also at most a factor 1.5 in depth: small disparities are large depths
+    lo = float(np.clip(max(lo_q - SGBM_RANGE_MARGIN_PX, lo_q / 1.5), d_far, d_near))
+    hi = float(np.clip(hi_q + SGBM_RANGE_MARGIN_PX, d_far, d_near))
+    if hi - lo < 1.0:  # the flow sits at a bound: search the pixel next to it
+        lo, hi = (max(d_far, hi - 1.0), max(d_far, hi - 1.0) + 1.0)
+        if hi > d_near:
+            lo, hi = d_near - 1.0, d_near
+    return lo, hi
 
 
 def _check_median(median_px) -> int:
