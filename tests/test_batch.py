@@ -244,8 +244,10 @@ def test_the_default_cluster_is_local_single_threaded_processes(captures, tmp_pa
     with pytest.raises(Stop):
         run_batch([captures / "cap0"], tmp_path / "out", workers=3)
     assert made["n_workers"] == 3 and made["threads_per_worker"] == 1 and made["processes"]
-    with pytest.raises(Stop):
-        main(["batch", str(captures / "cap0"), "-o", str(tmp_path / "o2"), "-q"])
+    made.clear()
+    monkeypatch.setenv("DUALDEBLUR_LOG_DIR", str(tmp_path))  # its log
+    # the command reports an unexpected error in one line (status 1), not a traceback
+    assert main(["batch", str(captures / "cap0"), "-o", str(tmp_path / "o2"), "-q"]) == 1
     assert made["n_workers"] == 2  # the command's default
 
 

@@ -1,10 +1,18 @@
+import copy
 import math
+import re
 
 import numpy as np
 import pytest
+import tomli_w
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from dualdeblur.camera import (
+    FOCAL_RANGE_DIAGONALS,
     FULL_FRAME_DIAGONAL_MM,
+    MAX_COR_M,
+    MAX_SIDE_PX,
     Lens,
     Rig,
     RigError,
@@ -58,7 +66,7 @@ def test_baseline_with_z_component_is_refused():
     lens = Lens(64, 48, 50.0)
     with pytest.raises(RigError, match=r"baseline must have no z component"):
         Rig(lens, lens, baseline=np.array([0.01, 0.0, 0.002]))
-    with pytest.raises(RigError, match=r"cor must be \[x, y, z\]"):
+    with pytest.raises(RigError, match=r"cor must be three numbers \[x, y, z\] \(metres\)"):
         Rig(lens, lens, cor=np.array([0.0, 0.0]))
 
 
@@ -143,3 +151,205 @@ def test_rig_scaled_keeps_metric_quantities(small_rig):
     np.testing.assert_array_equal(r2.cor, small_rig.cor)
     assert r2.narrow.focal_px == pytest.approx(40.0)
     assert math.isclose(r2.max_focal_px, 40.0)
+
+
+# ----------------------------------------------------------------------- every field checked
+_RIG = (
+    "{top}[narrow]\nwidth = 370\nheight = 250\nfocal_px = 536.0\n{narrow}\n"
+    "[wide]\nwidth = 370\nheight = 250\nfocal_mm35 = 26.0\n"
+)
+
+
+@pytest.mark.parametrize(
+    "top, narrow, match",
+    [
+        (
+            "",
+            "exposure = 0.05",
+            r"narrow.exposure must be \[start, end\] seconds \(two numbers\), "
+            r"got 0.05$",
+        ),
+        ("", 'exposure = [0, "0.05"]', r"narrow.exposure must be .* got \[0, \"0.05\"\]$"),
+        ("", "exposure = [0, 1, 2]", r"narrow.exposure must be \[start, end\]"),
+        (
+            "",
+            "principal_point = 47.5",
+            r"narrow.principal_point must be \[cx, cy\] pixels "
+            r"\(two numbers\), got 47.5$",
+        ),
+        (
+            "",
+            "principal_point = [1e5, 3]",
+            r"narrow.principal_point \[100000, 3\] is more than "
+            r"one image size off the 370x250 image \(cx in \[-370, 740\]",
+        ),
+        (
+            'baseline = "0.015 0 0"\n',
+            "",
+            r"baseline must be three numbers \[x, y, z\] "
+            r"\(metres\), got \"0.015 0 0\"$",
+        ),
+        ("baseline = [0.015, 0]\n", "", r"baseline must be three numbers .* got \[0.015, 0\]$"),
+        ("baseline = [true, 0, 0]\n", "", r"baseline must be three numbers .* got \[true, 0, 0\]"),
+        (
+            "baseline = [5.0, 0, 0]\n",
+            "",
+            r"baseline \[5.0, 0.0, 0.0\] is 5 m long; .* at most 1 m",
+        ),
+        ('cor = ["0", 0, 0]\n', "", r"cor must be three numbers .* got \[\"0\", 0, 0\]$"),
+        ("cor = [0, 0, 100]\n", "", r"cor \[0.0, 0.0, 100.0\] m is 100 m from the wide lens"),
+        ("cor = [0, nan, 0]\n", "", r"cor must be finite, got \[0, nan, 0\]$"),
+        ("", "", None),  # the valid rig
+    ],
+)
+def test_every_rig_field_is_checked_by_type_and_range(tmp_path, top, narrow, match):
+    p = tmp_path / "rig.toml"
+    p.write_text(_RIG.format(top=top, narrow=narrow))
+    if match is None:
+        assert read_rig(p).narrow.focal_px == 536.0
+        return
+    with pytest.raises(RigError, match=rf"^{re.escape(str(p))}: {match}"):
+        read_rig(p)
+
+
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("width", '"370"', r"narrow.width must be a positive integer \(pixels\), got \"370\"$"),
+        ("width", "370.0", r"narrow.width must be a positive integer \(pixels\), got 370.0$"),
+        ("width", "true", r"narrow.width must be a positive integer \(pixels\), got true$"),
+        ("width", "40000", r"narrow.width must be at most 32766 pixels, got 40000$"),
+        ("focal_px", '"536"', r"narrow.focal_px must be a number \(pixels\), got \"536\"$"),
+        ("focal_px", "inf", r"narrow.focal_px must be finite, got inf$"),
+        ("focal_px", "0", r"narrow.focal_px must be > 0, got 0$"),
+        (
+            "focal_px",
+            "1e-4",
+            r"narrow.focal_px = 0.0001 is outside 22.3-44654.2 px \(0.05x to "
+            r"100x the 370x250 image's diagonal\)",
+        ),
+        ("focal_px", "1e300", r"narrow.focal_px = 1e\+300 is outside 22.3-44654.2 px"),
+        ("focal_mm35", "[52]", r"narrow.focal_mm35 must be a number \(mm\), got \[52\]$"),
+        ("focal_mm35", "1e-4", r"narrow.focal_mm35 = 0.0001 is outside 2.16-4327 mm"),
+    ],
+)
+def test_rig_numbers_are_numbers_in_range(tmp_path, field, value, match):
+    text = _RIG.format(top="", narrow="")
+    key = "width = 370" if field == "width" else "focal_px = 536.0"
+    p = tmp_path / "rig.toml"
+    p.write_text(text.replace(key, f"{field} = {value}", 1))
+    with pytest.raises(RigError, match=rf"^{re.escape(str(p))}: {match}"):
+        read_rig(p)
+
+
+def test_the_api_refuses_strings_where_numbers_belong():
+    with pytest.raises(RigError, match=r"lens.focal_px must be a number \(pixels\), got \"50\""):
+        Lens(64, 48, "50")
+    with pytest.raises(RigError, match=r"narrow.exposure must be .* got \[\"0\", \"1\"\]"):
+        Lens(64, 48, 50.0, exposure=("0", "1"), name="narrow")
+    lens = Lens(64, 48, 50.0)
+    with pytest.raises(RigError, match=r"baseline must be three numbers .* got \"0.01 0 0\""):
+        Rig(lens, lens, baseline="0.01 0 0")
+    # numpy numbers and arrays are numbers
+    rig = Rig(Lens(np.int64(64), 48, np.float32(50.0)), lens, baseline=np.array([0.01, 0, 0]))
+    assert rig.narrow.width == 64 and isinstance(rig.narrow.width, int)
+
+
+# ----------------------------------------------------------------------- property test
+_FIELDS = ["width", "height", "focal_px", "focal_mm35", "principal_point", "exposure"]
+_ints = st.integers(min_value=-(2**63), max_value=2**63 - 1)
+_scalars = st.one_of(
+    st.integers(min_value=-5, max_value=600),
+    _ints,
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(min_value=-1.0, max_value=1000.0),
+    st.text(max_size=8),
+    st.booleans(),
+    st.just("0.015 0 0"),
+)
+_values = st.recursive(
+    _scalars,
+    lambda inner: st.one_of(
+        st.lists(inner, max_size=4),
+        st.dictionaries(st.sampled_from([*_FIELDS, "x"]), inner, max_size=3),
+    ),
+    max_leaves=8,
+)
+#: A valid rig document; each field of a drawn document is this, junk, or absent.
+_VALID = {
+    "baseline": [0.015, 0.0, 0.0],
+    "cor": [0.0, 0.08, -0.12],
+    "narrow": {"width": 370, "height": 250, "focal_px": 536.0, "exposure": [0.0, 0.05]},
+    "wide": {
+        "width": 370,
+        "height": 250,
+        "focal_mm35": 26.0,
+        "principal_point": [184.5, 124.5],
+        "exposure": [0.01, 0.04],
+    },
+}
+_plausible = st.one_of(
+    st.integers(min_value=-2, max_value=50000),
+    st.floats(min_value=-10.0, max_value=1e5),
+    st.lists(st.floats(min_value=-500.0, max_value=1000.0), min_size=2, max_size=3),
+)
+
+
+#: What a drawn document may change: a top-level field, a lens field, a field added.
+_PATHS = [
+    *[(k,) for k in _VALID],
+    *[(k, f) for k in ("narrow", "wide") for f in _VALID[k]],
+    ("narrow", "focal_mm35"),
+    ("wide", "focal_px"),
+    ("narrow", "focal"),
+    ("junk",),
+]
+
+
+@st.composite
+def _documents(draw):
+    """The valid rig with up to three fields removed, added or set to junk or numbers."""
+    doc = copy.deepcopy(_VALID)
+    for path in draw(st.lists(st.sampled_from(_PATHS), max_size=3)):
+        *tables, key = path
+        target = doc
+        for t in tables:
+            target = target.get(t)
+        if not isinstance(target, dict):
+            continue
+        action = draw(st.sampled_from(["junk", "plausible", "absent"]))
+        if action == "absent":
+            target.pop(key, None)
+        else:
+            target[key] = draw(_values if action == "junk" else _plausible)
+    return doc
+
+
+@settings(
+    max_examples=200,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+@given(doc=_documents())
+def test_read_rig_returns_a_valid_rig_or_raises_rig_error(tmp_path, doc):
+    """Any TOML document: a rig that holds every documented invariant, or one RigError."""
+    p = tmp_path / "rig.toml"
+    p.write_text(tomli_w.dumps(doc))
+    try:
+        rig = read_rig(p)
+    except RigError as exc:
+        msg = str(exc)
+        assert msg.startswith(f"{p}: ") and "\n" not in msg, msg
+        return
+    for lens in (rig.narrow, rig.wide):
+        assert isinstance(lens.width, int) and 1 <= lens.width <= MAX_SIDE_PX
+        assert isinstance(lens.height, int) and 1 <= lens.height <= MAX_SIDE_PX
+        lo, hi = FOCAL_RANGE_DIAGONALS
+        assert lo <= lens.focal_px / math.hypot(lens.width, lens.height) <= hi
+        assert all(math.isfinite(v) for v in (*lens.principal_point, *lens.exposure))
+        assert lens.exposure[1] > lens.exposure[0]
+    assert rig.baseline.shape == rig.cor.shape == (3,) and rig.baseline[2] == 0
+    assert np.all(np.isfinite(rig.baseline)) and np.linalg.norm(rig.cor) <= MAX_COR_M
+    again = read_rig(write_rig(rig, tmp_path / "again.toml"))  # what is read can be written
+    assert again.narrow == rig.narrow and again.wide == rig.wide

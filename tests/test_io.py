@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import os
 import stat
+import subprocess
+import sys
+import threading
 
 import cv2
 import numpy as np
@@ -12,7 +15,9 @@ import pytest
 from dualdeblur.io import (
     atomic_file,
     check_positive_number,
+    claim_output,
     commit_output,
+    output_folder,
     prepare_output,
     read_depth,
     read_disparity_png,
@@ -272,3 +277,81 @@ def test_prepare_output_never_overwrites(tmp_path):
 def test_prepare_output_needs_the_parent_folder(tmp_path):
     with pytest.raises(FileNotFoundError, match=r"nodir: the folder for the output does not"):
         prepare_output(tmp_path / "nodir" / "out")
+
+
+# --------------------------------------------------------------------------
+# Claims: one run writes an output at a time
+# --------------------------------------------------------------------------
+
+_HOLD = """
+import sys, time
+from dualdeblur.io import claim_output
+with claim_output(sys.argv[1]):
+    print("held", flush=True)
+    time.sleep(30)
+"""
+
+
+def test_a_claimed_output_is_taken_for_another_process(tmp_path):
+    out = tmp_path / "result"
+    holder = subprocess.Popen(
+        [sys.executable, "-c", _HOLD, str(out)], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(
+            FileExistsError,
+            match=rf"result is taken: another dualdeblur run \(process {holder.pid}\) is writing",
+        ):
+            prepare_output(out)
+        with pytest.raises(FileExistsError, match=r"result is taken"):
+            with output_folder(out):
+                pass
+    finally:
+        holder.kill()
+        holder.wait()
+    # a killed run leaves a lock file but no claim: the next run takes it and cleans up
+    with output_folder(out) as tmp:
+        (tmp / "a.txt").write_text("a")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["result"]
+
+
+def test_claims_nest_in_one_thread_and_leave_nothing(tmp_path):
+    out = tmp_path / "result"
+    with claim_output(out) as p:
+        assert p == out and (tmp_path / ".result.lock").is_file()
+        with output_folder(out) as tmp:  # the same claim
+            (tmp / "a.txt").write_text("a")
+        assert (tmp_path / ".result.lock").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["result"]
+    with pytest.raises(FileNotFoundError, match=r"nodir: the folder for the output does not"):
+        with claim_output(tmp_path / "nodir" / "out"):
+            pass
+
+
+def test_claims_of_two_threads_exclude_each_other(tmp_path):
+    out = tmp_path / "result"
+    errors = []
+
+    def other():
+        try:
+            with claim_output(out):
+                pass
+        except FileExistsError as exc:
+            errors.append(str(exc))
+
+    with claim_output(out):
+        t = threading.Thread(target=other)
+        t.start()
+        t.join()
+    assert len(errors) == 1 and "result is taken" in errors[0]
+
+
+def test_commit_output_refuses_a_folder_filled_meanwhile(tmp_path):
+    out = tmp_path / "result"
+    tmp = prepare_output(out)
+    out.mkdir()
+    (out / "theirs.txt").write_text("theirs")
+    with pytest.raises(FileExistsError, match=r"result appeared while this run was writing it"):
+        commit_output(tmp, out)
+    assert (out / "theirs.txt").read_text() == "theirs"

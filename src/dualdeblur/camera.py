@@ -30,18 +30,23 @@ A rig is stored as TOML::
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from numbers import Real
 from pathlib import Path
 
 import numpy as np
 import tomli_w
 
 __all__ = [
+    "FOCAL_RANGE_DIAGONALS",
     "FULL_FRAME_DIAGONAL_MM",
     "LENSES",
+    "MAX_COR_M",
+    "MAX_SIDE_PX",
     "Lens",
     "Rig",
     "RigError",
@@ -88,11 +93,55 @@ def mm35_from_focal_px(focal_px: float, width: int, height: int) -> float:
     return float(focal_px) * FULL_FRAME_DIAGONAL_MM / math.hypot(width, height)
 
 
-def _finite(name: str, value) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+def _show(value) -> str:
+    """``value`` as a rig file writes it, for messages (``"0.015 0 0"``, ``[1, 2]``, ``true``)."""
+    if isinstance(value, bool | np.bool_):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        return _show(value.item())
+    if isinstance(value, list | tuple | np.ndarray):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    if isinstance(value, Real):
+        return repr(float(value)) if isinstance(value, float | np.floating) else str(value)
+    return repr(value)
+
+
+def _is_number(value) -> bool:
+    """A real number and not a bool (TOML's ``true`` is no number) nor a string."""
+    return isinstance(value, Real) and not isinstance(value, bool | np.bool_)
+
+
+def _numbers(name: str, value, shape: tuple[int, ...], expected: str) -> np.ndarray:
+    """``value`` as a float64 array of ``shape``, refusing strings, bools and NaN/inf.
+
+    ``expected`` is what the message says the field must be (``"[x, y, z] ..."``).
+    """
+    arr = None
+    try:
+        if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+            arr = value.astype(np.float64)
+        elif shape == () and _is_number(value):
+            arr = np.float64(value)
+        elif shape != () and isinstance(value, list | tuple) and all(_is_number(v) for v in value):
+            arr = np.asarray(value, dtype=np.float64)
+    except OverflowError:  # an integer beyond any float
+        arr = np.full(shape, np.inf)
+    if arr is None or arr.shape != shape:
+        raise RigError(f"{name} must be {expected}, got {_show(value)}")
     if not np.all(np.isfinite(arr)):
-        raise RigError(f"{name} must be finite, got {value!r}")
+        raise RigError(f"{name} must be finite, got {_show(value)}")
     return arr
+
+
+def _size(name: str, value) -> int:
+    """An image side: a positive integer (pixels), never a bool, float or string."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) or value <= 0:
+        raise RigError(f"{name} must be a positive integer (pixels), got {_show(value)}")
+    return int(value)
 
 
 @dataclass(frozen=True)
@@ -123,25 +172,25 @@ class Lens:
     def __post_init__(self):
         where = f"{self.name}"
         for key in ("width", "height"):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
-                raise RigError(f"{where}.{key} must be a positive integer, got {v!r}")
-            object.__setattr__(self, key, int(v))
-        f = float(_finite(f"{where}.focal_px", self.focal_px))
+            object.__setattr__(self, key, _size(f"{where}.{key}", getattr(self, key)))
+        f = float(_numbers(f"{where}.focal_px", self.focal_px, (), "a number (pixels)"))
         if f <= 0:
-            raise RigError(f"{where}.focal_px must be > 0, got {self.focal_px!r}")
+            raise RigError(f"{where}.focal_px must be > 0, got {_show(self.focal_px)}")
         object.__setattr__(self, "focal_px", f)
         if self.principal_point is None:
             pp = ((self.width - 1) / 2.0, (self.height - 1) / 2.0)
         else:
-            pp = _finite(f"{where}.principal_point", self.principal_point)
-            if pp.shape != (2,):
-                raise RigError(f"{where}.principal_point must be [cx, cy], got {pp.tolist()}")
+            pp = _numbers(
+                f"{where}.principal_point",
+                self.principal_point,
+                (2,),
+                "[cx, cy] pixels (two numbers)",
+            )
             pp = (float(pp[0]), float(pp[1]))
         object.__setattr__(self, "principal_point", pp)
-        ex = _finite(f"{where}.exposure", self.exposure)
-        if ex.shape != (2,):
-            raise RigError(f"{where}.exposure must be [start, end], got {self.exposure!r}")
+        ex = _numbers(
+            f"{where}.exposure", self.exposure, (2,), "[start, end] seconds (two numbers)"
+        )
         if not ex[1] > ex[0]:
             raise RigError(
                 f"{where}.exposure end must be after start, got start={ex[0]:g} end={ex[1]:g}"
@@ -152,10 +201,12 @@ class Lens:
     @classmethod
     def from_mm35(cls, width: int, height: int, focal_mm35: float, **kwargs) -> Lens:
         """Lens whose focal length is given as a 35 mm-equivalent (mm)."""
-        if not (np.isfinite(focal_mm35) and focal_mm35 > 0):
-            name = kwargs.get("name", "lens")
-            raise RigError(f"{name}.focal_mm35 must be > 0, got {focal_mm35!r}")
-        return cls(width, height, focal_px_from_mm35(focal_mm35, width, height), **kwargs)
+        name = kwargs.get("name", "lens")
+        f = float(_numbers(f"{name}.focal_mm35", focal_mm35, (), "a number (mm)"))
+        if not f > 0:
+            raise RigError(f"{name}.focal_mm35 must be > 0, got {_show(focal_mm35)}")
+        width, height = _size(f"{name}.width", width), _size(f"{name}.height", height)
+        return cls(width, height, focal_px_from_mm35(f, width, height), **kwargs)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -210,10 +261,7 @@ class Lens:
 
 
 def _vec3(name: str, value) -> np.ndarray:
-    arr = _finite(name, value)
-    if arr.shape != (3,):
-        raise RigError(f"{name} must be [x, y, z] in metres, got {np.asarray(value).tolist()}")
-    return arr
+    return _numbers(name, value, (3,), "three numbers [x, y, z] (metres)")
 
 
 @dataclass(frozen=True)
@@ -248,7 +296,10 @@ class Rig:
                 f"got baseline[2]={b[2]:g} m"
             )
         if float(np.linalg.norm(b)) > 1.0:
-            raise RigError(f"baseline of {np.linalg.norm(b):g} m is not a dual-lens camera")
+            raise RigError(
+                f"baseline {_show(b)} is {np.linalg.norm(b):g} m long; the lenses of a "
+                "dual-lens camera are at most 1 m apart (give metres)"
+            )
         object.__setattr__(self, "baseline", b)
         object.__setattr__(self, "cor", _vec3("cor", self.cor))
 
@@ -285,9 +336,22 @@ class Rig:
 
     @classmethod
     def from_dict(cls, data: Mapping) -> Rig:
-        """Build a rig from the TOML layout (see the module docstring)."""
+        """Build a rig from the TOML layout (see the module docstring).
+
+        Every field is checked by type and range (numbers are numbers: a string
+        is refused, never converted); image sides are at most
+        :data:`MAX_SIDE_PX`, focal lengths within :data:`FOCAL_RANGE_DIAGONALS`
+        of the image diagonal, the principal point within one image size of the
+        image and the COR within :data:`MAX_COR_M` of the wide lens.
+
+        Raises
+        ------
+        RigError
+            A missing, unknown or invalid field (the message names it, what it
+            must be and what it is).
+        """
         if not isinstance(data, Mapping):
-            raise RigError("rig must be a table")
+            raise RigError(f"rig must be a table, got {_show(data)}")
         missing = [k for k in ("narrow", "wide") if k not in data]
         if missing:
             raise RigError(f"rig has no [{missing[0]}] table")
@@ -300,32 +364,75 @@ class Rig:
             kwargs["baseline"] = data["baseline"]
         if "cor" in data:
             kwargs["cor"] = data["cor"]
-        return cls(**lenses, **kwargs)
+        rig = cls(**lenses, **kwargs)
+        if float(np.linalg.norm(rig.cor)) > MAX_COR_M:
+            raise RigError(
+                f"cor {_show(rig.cor)} m is {np.linalg.norm(rig.cor):.3g} m from the wide lens; "
+                f"the hand shake turns the camera about a point within {MAX_COR_M:g} m of it "
+                "(give metres, wide-lens frame)"
+            )
+        return rig
 
 
 _LENS_KEYS = {"width", "height", "focal_px", "focal_mm35", "principal_point", "exposure"}
 
+#: Longest image side a rig file may give (pixels): OpenCV remaps images of
+#: sides below ``SHRT_MAX``.
+MAX_SIDE_PX = 32766
+#: Focal lengths a rig file may give, as multiples of the image diagonal: a
+#: 168 degree to a 0.6 degree diagonal field of view (about 2 to 4300 mm
+#: 35 mm-equivalent).
+FOCAL_RANGE_DIAGONALS = (0.05, 100.0)
+#: Farthest centre of rotation a rig file may give (metres from the wide lens).
+MAX_COR_M = 10.0
+
 
 def _lens_from_dict(name: str, d) -> Lens:
+    """The lens of table ``[name]`` of a rig file, every field checked by type and range."""
     if not isinstance(d, Mapping):
-        raise RigError(f"[{name}] must be a table")
+        raise RigError(f"[{name}] must be a table, got {_show(d)}")
     unknown = set(d) - _LENS_KEYS
     if unknown:
         raise RigError(f"unknown field {name}.{sorted(unknown)[0]}")
     for key in ("width", "height"):
         if key not in d:
             raise RigError(f"{name}.{key} is missing")
+    w, h = (_size(f"{name}.{key}", d[key]) for key in ("width", "height"))
+    for key, v in (("width", w), ("height", h)):
+        if v > MAX_SIDE_PX:
+            raise RigError(f"{name}.{key} must be at most {MAX_SIDE_PX} pixels, got {v}")
     has_px, has_mm = "focal_px" in d, "focal_mm35" in d
     if has_px == has_mm:
         raise RigError(f"{name}: give exactly one of focal_px or focal_mm35")
     kw = {"name": name}
     if "principal_point" in d:
-        kw["principal_point"] = tuple(d["principal_point"])
+        kw["principal_point"] = d["principal_point"]
     if "exposure" in d:
-        kw["exposure"] = tuple(d["exposure"])
-    if has_mm:
-        return Lens.from_mm35(d["width"], d["height"], d["focal_mm35"], **kw)
-    return Lens(d["width"], d["height"], d["focal_px"], **kw)
+        kw["exposure"] = d["exposure"]
+    lens = (
+        Lens.from_mm35(w, h, d["focal_mm35"], **kw) if has_mm else Lens(w, h, d["focal_px"], **kw)
+    )
+    diagonal = math.hypot(w, h)
+    lo, hi = (k * diagonal for k in FOCAL_RANGE_DIAGONALS)
+    if not lo <= lens.focal_px <= hi:
+        k_lo, k_hi = FOCAL_RANGE_DIAGONALS
+        if has_mm:
+            mm_lo, mm_hi = (k * FULL_FRAME_DIAGONAL_MM for k in FOCAL_RANGE_DIAGONALS)
+            got, allowed = f"focal_mm35 = {lens.focal_mm35:g}", f"{mm_lo:.3g}-{mm_hi:.4g} mm"
+        else:
+            got, allowed = f"focal_px = {lens.focal_px:g}", f"{lo:.1f}-{hi:.1f} px"
+        raise RigError(
+            f"{name}.{got} is outside {allowed} ({k_lo:g}x to {k_hi:g}x the {w}x{h} image's "
+            f"diagonal); check the focal length and its unit"
+        )
+    cx, cy = lens.principal_point
+    if not (-w <= cx <= 2 * w and -h <= cy <= 2 * h):
+        raise RigError(
+            f"{name}.principal_point [{cx:g}, {cy:g}] is more than one image size off the "
+            f"{w}x{h} image (cx in [{-w}, {2 * w}], cy in [{-h}, {2 * h}] pixels); the image "
+            f"centre is [{(w - 1) / 2:g}, {(h - 1) / 2:g}]"
+        )
+    return lens
 
 
 def read_rig(path: str | Path) -> Rig:
@@ -336,15 +443,23 @@ def read_rig(path: str | Path) -> Rig:
     FileNotFoundError
         When the file does not exist.
     RigError
-        When the file is not valid TOML or describes an impossible rig; the
-        message names the file and the field.
+        When the file is not valid TOML or describes an impossible rig (every
+        field is checked by type and range: :meth:`Rig.from_dict`); the
+        message names the file and the field. This is the only error a file
+        that exists can give.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such rig file")
     try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise RigError(f"{path}: cannot read the rig file ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise RigError(f"{path}: not a valid TOML file ({exc})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
         raise RigError(f"{path}: not a valid TOML file ({exc})") from None
     try:
         return Rig.from_dict(data)

@@ -2,7 +2,9 @@
 
 The one place where the package touches image files: every reader returns the
 package's array conventions and every writer is atomic (a temporary file or
-folder beside the target, renamed into place when complete).
+folder beside the target, renamed into place when complete). An output is
+*claimed* while it is written (:func:`claim_output`): of two runs writing to
+the same output at once, one wins and the other is told the output is taken.
 
 Conventions
 -----------
@@ -16,10 +18,12 @@ created with the usual permissions (``0o666`` / ``0o777`` less the umask).
 
 from __future__ import annotations
 
+import errno
 import math
 import os
 import shutil
 import tempfile
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -27,9 +31,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+try:
+    import fcntl
+except ImportError:  # not POSIX: claims are lock files made with O_EXCL
+    fcntl = None
+
 __all__ = [
     "atomic_file",
     "check_positive_number",
+    "claim_output",
     "commit_output",
     "image_bit_depth",
     "output_folder",
@@ -377,6 +387,107 @@ def write_image(path: str | os.PathLike, image: np.ndarray, bit_depth: int = 8) 
 # --------------------------------------------------------------------------
 
 
+#: Claims this process holds: lock file -> [thread id, file descriptor, depth].
+_claims: dict[str, list] = {}
+_claims_guard = threading.Lock()
+
+
+def _lock_file(path: str | os.PathLike) -> tuple[Path, Path]:
+    """``(path, lock file)``: the claim on ``path`` is ``.<name>.lock`` beside it."""
+    p = Path(os.path.abspath(path))
+    parent = p.parent.resolve()  # one lock for every spelling of the folder
+    return p, parent / f".{p.name}.lock"
+
+
+def _taken(path: Path, lock: Path, owner: str) -> FileExistsError:
+    who = f" (process {owner})" if owner else ""
+    return FileExistsError(
+        f"{path} is taken: another dualdeblur run{who} is writing it; wait for it to "
+        f"finish, or choose another output"
+        + ("" if fcntl else f" (if none is running, remove {lock})")
+    )
+
+
+def _acquire(path: Path, lock: Path) -> int:
+    """Lock ``lock`` for this process (its descriptor), or raise :func:`_taken`'s error."""
+    if not lock.parent.is_dir():
+        raise FileNotFoundError(f"{lock.parent}: the folder for the output does not exist")
+    if fcntl is None:
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            raise _taken(path, lock, "") from None
+    else:
+        while True:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                if exc.errno not in (errno.EAGAIN, errno.EACCES):
+                    os.close(fd)
+                    raise
+                owner = os.pread(fd, 32, 0).decode(errors="replace").strip()
+                os.close(fd)
+                raise _taken(path, lock, owner) from None
+            # the holder before us unlinks the file as it lets go: lock the file that is there
+            try:
+                if os.path.samestat(os.fstat(fd), os.stat(lock)):
+                    break
+            except FileNotFoundError:
+                pass
+            os.close(fd)
+    os.ftruncate(fd, 0)
+    os.write(fd, f"{os.getpid()}\n".encode())
+    return fd
+
+
+@contextmanager
+def claim_output(path: str | os.PathLike) -> Iterator[Path]:
+    """Hold the output ``path`` (a folder or file to create) while the block runs.
+
+    A claim is a lock file ``.<name>.lock`` beside ``path``, locked (``flock``)
+    by this process and removed when the block ends; the kernel lets go of the
+    lock when a process dies, so a killed run leaves no stale claim. A claim
+    taken again by the same thread is the same claim (nested blocks are fine).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The output; its parent folder must exist.
+
+    Yields
+    ------
+    pathlib.Path
+        The absolute ``path``.
+
+    Raises
+    ------
+    FileExistsError
+        Another process (or another thread of this one) holds the claim: the
+        message says the output is taken.
+    FileNotFoundError
+        The parent folder of ``path`` does not exist.
+    """
+    p, lock = _lock_file(path)
+    key, me = str(lock), threading.get_ident()
+    with _claims_guard:
+        held = _claims.get(key)
+        if held is not None and held[0] != me:
+            raise _taken(p, lock, str(os.getpid()))
+        if held is None:
+            held = _claims[key] = [me, _acquire(p, lock), 0]
+        held[2] += 1
+    try:
+        yield p
+    finally:
+        with _claims_guard:
+            held[2] -= 1
+            if held[2] == 0:
+                del _claims[key]
+                Path(lock).unlink(missing_ok=True)  # before letting go (see _acquire)
+                os.close(held[1])
+
+
 def prepare_output(path: str | os.PathLike) -> Path:
     """A hidden temporary folder beside ``path`` to write into.
 
@@ -397,7 +508,7 @@ def prepare_output(path: str | os.PathLike) -> Path:
     ------
     FileExistsError
         If `path` exists and is not an empty folder: nothing the user has is
-        ever overwritten.
+        ever overwritten; or another run claims it (:func:`claim_output`).
     FileNotFoundError
         If the parent folder of `path` does not exist.
     """
@@ -407,7 +518,8 @@ def prepare_output(path: str | os.PathLike) -> Path:
     parent = path.resolve().parent
     if not parent.is_dir():
         raise FileNotFoundError(f"{parent}: the folder for the output does not exist")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=parent))
+    with claim_output(path):  # refused while another run writes it
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=parent))
     tmp.chmod(_umask_mode(0o777))
     return tmp
 
@@ -430,9 +542,17 @@ def commit_output(tmp: str | os.PathLike, path: str | os.PathLike) -> None:
     tmp, path = Path(tmp), Path(path)
     for f in tmp.rglob("*"):
         f.chmod(_umask_mode(0o777 if f.is_dir() else 0o666))
-    if path.exists():
-        path.rmdir()  # empty (checked before)
-    os.replace(tmp, path)
+    try:
+        if path.exists():
+            path.rmdir()  # empty (checked before)
+        os.replace(tmp, path)
+    except OSError as exc:
+        if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOTDIR):
+            raise
+        raise FileExistsError(
+            f"{path} appeared while this run was writing it (written by another program); "
+            "nothing of this run was put there"
+        ) from None
 
 
 @contextmanager
@@ -440,8 +560,9 @@ def output_folder(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary folder beside ``path`` to write into; on success it becomes ``path``.
 
     :func:`prepare_output` then, once the ``with`` block ends without an error,
-    :func:`commit_output`; on an error (or Ctrl-C) the temporary folder is removed and
-    nothing appears at ``path``.
+    :func:`commit_output`, all the while holding the claim on ``path``
+    (:func:`claim_output`: another run writing it at once is refused); on an error
+    (or Ctrl-C) the temporary folder is removed and nothing appears at ``path``.
 
     Parameters
     ----------
@@ -459,10 +580,11 @@ def output_folder(path: str | os.PathLike) -> Iterator[Path]:
     FileExistsError, FileNotFoundError
         As :func:`prepare_output`.
     """
-    tmp = prepare_output(path)
-    try:
-        yield tmp
-        commit_output(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with claim_output(path):
+        tmp = prepare_output(path)
+        try:
+            yield tmp
+            commit_output(tmp, path)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise

@@ -6,17 +6,53 @@ whole or not at all, never overwrites, and on bad input prints one line
 (:data:`EXIT_USAGE`). Each sub-command is a module of this package with
 ``add_parser(subparsers)`` and ``run(args)``. ``batch`` needs Dask, an optional
 dependency: without it, only ``dualdeblur batch`` fails (with how to install it).
+
+No traceback reaches the user: an unexpected error (a bug) is one line
+``dualdeblur <command>: error: <type>: <message> (details in <log>)`` with the
+traceback in a log file (:func:`~dualdeblur.cli._common.error_log_dir`) and
+status 1; Ctrl-C is status 130, SIGTERM 143 (both remove what was being
+written); a closed standard output (``dualdeblur evaluate ... | head -1``) ends
+the command quietly with status 141. Ctrl-C while the sub-commands are imported
+ends the command quietly with status 130.
 """
 
 from __future__ import annotations
 
-import argparse
+import signal
+import threading
 
-from .._version import __version__
-from ..allocator import tune_allocator
-from . import batch, deblur, demo, evaluate, psf, synth
-from ._common import EXIT_USAGE, CLIError, run_command
-from .bench import add_parser as add_bench_parser
+
+def _quiet_exit(signum, frame):
+    raise SystemExit(130)
+
+
+# Ctrl-C while the sub-commands (matplotlib, scipy, ...) import: exit quietly, not with
+# a traceback of the import machinery. Python's own handler is back once they are in.
+_main_thread = threading.current_thread() is threading.main_thread()
+_sigint = signal.getsignal(signal.SIGINT) if _main_thread else None
+if _sigint is signal.default_int_handler:
+    signal.signal(signal.SIGINT, _quiet_exit)
+try:
+    import argparse
+    import os
+    import sys
+
+    from .._version import __version__
+    from ..allocator import tune_allocator
+    from . import batch, deblur, demo, evaluate, psf, synth
+    from ._common import (
+        EXIT_BROKEN_PIPE,
+        EXIT_USAGE,
+        CLIError,
+        interrupt_status,
+        report_unexpected,
+        run_command,
+        signals_as_interrupts,
+    )
+    from .bench import add_parser as add_bench_parser
+finally:
+    if _sigint is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _sigint)
 
 __all__ = ["EXIT_USAGE", "CLIError", "build_parser", "main"]
 
@@ -37,12 +73,42 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _silence_stdout() -> None:
+    """Point the process's standard output at the null device (its reader is gone).
+
+    Otherwise Python's flush of the output at exit fails again, with a message.
+    """
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # not a real file (e.g. captured)
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``dualdeblur`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
 
     argparse exits (status 2) on an option it does not know; every other user
-    error is one line on stderr and status :data:`EXIT_USAGE`.
+    error is one line on stderr and status :data:`EXIT_USAGE`. An unexpected
+    error is one line naming the log file with its traceback (status 1); a
+    reader of the output that went away (``| head -1``) ends it quietly
+    (status 141); SIGTERM is handled as Ctrl-C (status 143, 130 for Ctrl-C).
     """
-    args = build_parser().parse_args(argv)
-    tune_allocator()  # reuse freed memory: fresh pages are slow to touch (allocator.py)
-    return run_command(args)
+    command = None
+    with signals_as_interrupts():
+        try:
+            try:
+                args = build_parser().parse_args(argv)
+                command = args.command
+                tune_allocator()  # reuse freed memory: fresh pages are slow to touch
+                return run_command(args)
+            finally:
+                sys.stdout.flush()  # a reader that went away shows here, not at exit
+        except BrokenPipeError:
+            _silence_stdout()
+            return EXIT_BROKEN_PIPE
+        except KeyboardInterrupt as exc:  # before or after the command ran: quiet
+            return interrupt_status(exc)
+        except Exception as exc:  # a bug: one line, the traceback in the log
+            return report_unexpected(command, exc)

@@ -12,12 +12,13 @@ import importlib
 import sys
 from pathlib import Path
 
+from ..io import claim_output
 from ._common import (
-    EXIT_INTERRUPTED,
     EXIT_USAGE,
     CLIError,
     DefaultsFormatter,
     add_output_argument,
+    interrupt_status,
     log,
     warn,
 )
@@ -116,6 +117,13 @@ def run(args: argparse.Namespace) -> int:
     if batch is None:
         print(NEEDS_DASK, file=sys.stderr)
         return EXIT_USAGE
+    if not args.output.resolve().parent.is_dir():  # run_batch creates it
+        return _run(args, batch)
+    with claim_output(args.output):  # another batch into the same OUT is refused
+        return _run(args, batch)
+
+
+def _run(args: argparse.Namespace, batch) -> int:
     settings = settings_from_args(args)
     captures = batch.find_captures(args.captures)
     workers = DEFAULT_WORKERS if args.workers is None else args.workers
@@ -154,14 +162,14 @@ def run(args: argparse.Namespace) -> int:
                 workers=workers,
                 progress=report,
             )
-    except KeyboardInterrupt:  # the cluster is closed: count what its workers finished
+    except KeyboardInterrupt as exc:  # the cluster is closed: count what its workers finished
         n = sum(batch.is_finished(args.output / c.name) for c in captures)
         print(
             f"dualdeblur batch: interrupted; {n} of {len(captures)} results are finished in "
             f"{args.output}; the same command again does the rest",
             file=sys.stderr,
         )
-        return EXIT_INTERRUPTED
+        return interrupt_status(exc)
     log(
         args,
         f"batch: {len(rep.done)} done, {len(rep.skipped)} skipped, {len(rep.failed)} failed "

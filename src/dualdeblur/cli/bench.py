@@ -10,6 +10,7 @@ gains over the blurred input to stdout.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -31,6 +32,7 @@ from ..bench.gains import DEFAULT_BLOCKS
 from ..bench.harness import METHODS, TABLE_METHODS
 from ..bench.spec import DEFAULT_SIZE, QUICK_SIZE, check_size
 from ..data import SCENES
+from ..io import claim_output
 from ..synth import CONFIGS
 from ._common import (
     CLIError,
@@ -194,7 +196,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "--no-unconstrained", action="store_true", help="leave out the unconstrained block"
     )
     p.add_argument("--blur-px", type=float, default=None, help="largest blur, narrow lens (px)")
-    p.set_defaults(func=_cmd_table_s1, command="bench")
+    p.set_defaults(func=_claimed(_cmd_table_s1), command="bench")
 
     p = sub.add_parser(
         "ablation",
@@ -212,7 +214,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="the prior of the 'with prior' variants",
     )
     p.add_argument("--blur-px", type=float, default=None, help="largest blur, narrow lens (px)")
-    p.set_defaults(func=_cmd_ablation, command="bench")
+    p.set_defaults(func=_claimed(_cmd_ablation), command="bench")
 
     specs = [
         ("cor", "Fig. S2(b): PSNR vs COR error (non-blind; --blind adds DL-BMD)", _cmd_cor),
@@ -245,7 +247,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             )
         if name == "depth-noise":
             p.add_argument("--trials", type=int, default=None, help="draws per level (5; quick 1)")
-        p.set_defaults(func=fn, command="bench")
+        p.set_defaults(func=_claimed(fn), command="bench")
 
     p = sub.add_parser(
         "gains",
@@ -278,6 +280,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 # ----------------------------------------------------------------------- commands
+def _claimed(command):
+    """``command`` holding the claim on its ``-o DIR`` (another run into it is refused)."""
+
+    @functools.wraps(command)
+    def run(args) -> int:
+        if not args.output.resolve().parent.is_dir():
+            return command(args)  # which says so
+        with claim_output(args.output):
+            return command(args)
+
+    return run
+
+
 def _progress(args):
     return progress(args, f"bench {args.bench_command}")
 

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..io import claim_output
 from ..pipeline import Settings
-from ..results import BlurredPair, capture_files, deblur_pair, read_pair
+from ..results import BlurredPair, capture_files, check_limits, deblur_pair, read_pair
 from ._common import (
     CLIError,
     DefaultsFormatter,
@@ -20,10 +21,19 @@ from ._common import (
     warn,
 )
 
-__all__ = ["add_parser", "add_settings_arguments", "depth_warning", "run", "settings_from_args"]
+__all__ = [
+    "OPTION_NAMES",
+    "add_parser",
+    "add_settings_arguments",
+    "depth_warning",
+    "run",
+    "settings_from_args",
+]
 
 #: The defaults of the options, from the library's.
 _DEFAULTS = Settings()
+#: The options of the settings :func:`dualdeblur.results.check_limits` names.
+OPTION_NAMES = {"n_scales": "--scales", "max_blur_px": "--max-blur-px"}
 
 
 def add_settings_arguments(parser) -> None:
@@ -58,7 +68,8 @@ def add_settings_arguments(parser) -> None:
         type=float,
         default=_DEFAULTS.max_blur_px,
         metavar="PX",
-        help="largest blur the pose grid covers, pixels on the longer lens",
+        help="largest blur the pose grid covers, pixels on the longer lens (at most a "
+        "quarter of its image's longer side)",
     )
     parser.add_argument(
         "--max-blind-pixels",
@@ -177,10 +188,16 @@ def depth_warning(
 def run(args: argparse.Namespace) -> int:
     """Deblur the capture of ``args`` and write the result folder; returns 0."""
     check_new_output(args.output)  # refuse an existing output before any work
+    with claim_output(args.output):  # another run to the same OUT is refused
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    settings = settings_from_args(args)
     pair = _read_pair(args)
     if args.cor is not None:
         pair = replace(pair, rig=pair.rig.with_cor(args.cor))
-    settings = settings_from_args(args)
+    check_limits(pair.rig, settings, names=OPTION_NAMES)
     rig = pair.rig
     log(
         args,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from ..io import claim_output
 from . import deblur, evaluate, synth
 from ._common import DefaultsFormatter, add_output_argument, check_output_dir, run_command
 
@@ -46,7 +47,15 @@ def run(args: argparse.Namespace) -> int:
     """Run the three steps into ``args.output``; the first non-zero exit status, else 0."""
     out = args.output
     check_output_dir(out, parent_must_exist=False)
-    out.mkdir(parents=True, exist_ok=True)
+    out.resolve().parent.mkdir(parents=True, exist_ok=True)
+    with claim_output(out):  # another demo into the same DIR is refused
+        check_output_dir(out)
+        out.mkdir(exist_ok=True)
+        return _run_steps(args, out)
+
+
+def _run_steps(args: argparse.Namespace, out) -> int:
+    """The synth, deblur and evaluate steps into ``out``."""
     q = ["-q"] if args.quiet else []
     steps = [
         ["synth", "--scene", "motorcycle", "--config", "narrow-wide", "--seed", str(args.seed)]

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..camera import LENSES
 from ..evaluate import ALIGNED_LINES, DEFAULT_BORDER, evaluate
+from ..io import atomic_file, claim_output
 from ._common import CLIError, DefaultsFormatter
 
 __all__ = ["add_parser", "figure_lines", "run"]
@@ -125,8 +126,12 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None and args.json.exists():
         raise CLIError(f"{args.json} already exists; choose another file")
     fig = evaluate(args.result, args.truth, border=args.border)
+    if args.json is not None:  # before printing: a closed stdout does not lose it
+        with claim_output(args.json):
+            if args.json.exists():
+                raise CLIError(f"{args.json} already exists; choose another file")
+            with atomic_file(args.json) as tmp:
+                tmp.write_text(json.dumps(fig, indent=2) + "\n")
     for line in figure_lines(fig):
         print(line)
-    if args.json is not None:
-        args.json.write_text(json.dumps(fig, indent=2) + "\n")
     return 0

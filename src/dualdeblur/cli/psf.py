@@ -9,11 +9,15 @@ import numpy as np
 
 from ..blur import LensBlur
 from ..camera import LENSES
+from ..io import claim_output
 from ..report import plot_psf_field
 from ..synth import read_capture
 from ._common import CLIError, DefaultsFormatter, add_output_argument, log
 
-__all__ = ["add_parser", "run"]
+__all__ = ["MAX_GRID", "add_parser", "run"]
+
+#: Most PSFs across or down (``--grid``).
+MAX_GRID = 64
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -42,7 +46,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         nargs=2,
         default=(6, 4),
         metavar=("NX", "NY"),
-        help="number of PSFs across and down",
+        help=f"number of PSFs across and down (1 to {MAX_GRID} each)",
     )
     p.add_argument(
         "--lens", choices=("both", *LENSES), default="both", help="the lens(es) to draw"
@@ -65,6 +69,22 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"{args.output}: the PSF field is written as PNG; name it FILE.png")
     if min(args.grid) < 1:
         raise CLIError(f"--grid needs at least 1x1 PSFs, got {args.grid[0]}x{args.grid[1]}")
+    if max(args.grid) > MAX_GRID:
+        raise CLIError(
+            f"--grid draws at most {MAX_GRID}x{MAX_GRID} PSFs (1 to {MAX_GRID} across and "
+            f"down), got {args.grid[0]}x{args.grid[1]}"
+        )
+    if not args.output.resolve().parent.is_dir():
+        raise CLIError(
+            f"{args.output.resolve().parent}: the folder for -o FILE.png does not exist"
+        )
+    with claim_output(args.output):  # another run to the same file is refused
+        if args.output.exists():  # written by another run while this one started
+            raise CLIError(f"{args.output} already exists; choose another output file")
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     cap = read_capture(args.capture)
     if cap.truth is None:
         raise CLIError(

@@ -16,7 +16,7 @@ from ..data import (
     load_scene,
     rescale_depth,
 )
-from ..io import read_depth, read_disparity_png, read_image
+from ..io import claim_output, read_depth, read_disparity_png, read_image
 from ..synth import (
     CONFIGS,
     DEFAULT_BASELINE,
@@ -235,6 +235,11 @@ def run(args: argparse.Namespace) -> int:
     """Simulate the capture of ``args`` and write it to ``args.output``; returns 0."""
     t0 = time.perf_counter()
     check_new_output(args.output)  # refuse an existing output before any work
+    with claim_output(args.output):  # another run to the same -o is refused
+        return _run(args, t0)
+
+
+def _run(args: argparse.Namespace, t0: float) -> int:
     kwargs = {}
     if args.rig_baseline is not None:
         kwargs["baseline"] = tuple(args.rig_baseline)
