@@ -7,6 +7,7 @@ adopted options. The ablations of the paper's evaluation are other steps:
 """
 
 from ..camera import exposure_overlap
+from .checks import ConsistencyError, check_pair
 from .driver import DL_BMD, HOMOGRAPHY, NO_PRIOR, PLAIN_PRIOR, WITH_COR, Steps, deblur
 from .settings import Settings, settings_dict
 from .state import Result, State
@@ -28,6 +29,7 @@ __all__ = [
     "NO_PRIOR",
     "PLAIN_PRIOR",
     "WITH_COR",
+    "ConsistencyError",
     "CorStep",
     "MdfStep",
     "Result",
@@ -36,6 +38,7 @@ __all__ = [
     "Steps",
     "centre_mdfs",
     "centre_output",
+    "check_pair",
     "deblur",
     "depth_step",
     "exposure_overlap",

@@ -33,6 +33,7 @@ from ..camera import LENSES, Rig, check_image_matches
 from ..colour import grey
 from ..poses import pose_grid
 from ..solve.latent import shock_filter
+from .checks import ConsistencyError, check_pair
 from .settings import Settings
 from .state import Result, State
 from .steps import (
@@ -103,6 +104,7 @@ def deblur(
     settings: Settings | None = None,
     steps: Steps | None = None,
     progress: Callable[[str], None] | None = None,
+    check: bool = True,
 ) -> Result:
     """Blind deblurring of a dual-lens pair (DL-BMD).
 
@@ -117,15 +119,28 @@ def deblur(
         The step functions (default :data:`DL_BMD`).
     progress : callable(str), optional
         Called with one line per scale and iteration (sizes, stage times).
+    check : bool
+        First check the pair against the rig (:func:`dualdeblur.pipeline.checks.check_pair`:
+        the baseline's sign, swapped images, the exposure windows, texture).
 
     Returns
     -------
     Result
+
+    Raises
+    ------
+    ConsistencyError
+        With ``check``: the pair contradicts the rig (the message names the
+        field or image to fix).
+    ValueError, TypeError
+        Images of other sizes than the rig's, out of [0, 1] or not finite.
     """
     settings = settings or Settings()
     steps = steps or DL_BMD
     say = progress or (lambda msg: None)
     images = _check_inputs(narrow, wide, rig)
+    if check and (problems := check_pair(images["narrow"], images["wide"], rig)):
+        raise ConsistencyError("; ".join(problems))
     timings = dict.fromkeys(STAGES, 0.0)
     history = []
     t_start = time.perf_counter()
