@@ -169,9 +169,10 @@ def check_pair(narrow, wide, rig: Rig) -> list[str]:
         if d.size >= 0.05 * n_img.size:
             negative = float(np.mean(d < 0))
             if negative > SIGN_SHARE and float(np.median(d)) < -SIGN_MIN_PX:
+                shown = (np.round(rig.baseline, 6) + 0.0).tolist()  # no "-0.0"
                 found.append(
-                    f"the disparities have the wrong sign for baseline "
-                    f"{(np.round(rig.baseline, 6) + 0.0).tolist()} m ({100 * negative:.0f} % of the "
+                    f"the disparities have the wrong sign for baseline {shown} m "
+                    f"({100 * negative:.0f} % of the "
                     "measured pixels point away from it): flip the sign of the rig's baseline "
                     "(a wide-frame point X is at X + baseline in the narrow frame)"
                 )
