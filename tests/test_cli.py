@@ -364,6 +364,10 @@ def test_deblur_evaluate_round_trip(capture, tmp_path, capsys):
         "depth_narrow.npy",
         "depth_wide.npy",
         "depth_narrow.png",
+        "depth_narrow_mm.png",
+        "depth_wide_mm.png",
+        "confidence_narrow.npy",
+        "confidence_narrow.png",
         "mdf_narrow.npy",
         "mdf_wide.npy",
         "poses.npy",
@@ -371,6 +375,13 @@ def test_deblur_evaluate_round_trip(capture, tmp_path, capsys):
         "report.png",
     ]:
         assert (out / f).is_file(), f
+    # the 16-bit depth holds millimetres; the confidence is in [0, 1]
+    mm = cv2.imread(str(out / "depth_narrow_mm.png"), cv2.IMREAD_UNCHANGED)
+    z = np.load(out / "depth_narrow.npy")
+    assert mm.dtype == np.uint16 and mm.shape == z.shape
+    np.testing.assert_allclose(mm / 1000.0, np.minimum(z, 65.535), atol=5e-4)
+    conf = np.load(out / "confidence_narrow.npy")
+    assert conf.shape == z.shape and 0 <= conf.min() and conf.max() <= 1
     meta = json.loads((out / "result.json").read_text())
     assert meta["dualdeblur_version"] == __version__
     assert meta["inputs"] == [str(capture / f) for f in ("narrow.png", "wide.png", "rig.toml")]
@@ -392,6 +403,11 @@ def test_deblur_evaluate_round_trip(capture, tmp_path, capsys):
     truth = json.loads((capture / "truth" / "truth.json").read_text())
     assert fig["cor_error_m"] == pytest.approx(np.linalg.norm(truth["cor"]), abs=1e-12)
     assert fig["noise_sigma_255"] == DEFAULT_NOISE
+    for k in ("narrow", "wide"):
+        assert 0 <= fig[k]["depth_bad_pixel_ratio"] <= 1 and np.isfinite(fig[k]["depth_psnr_db"])
+    assert any(
+        line.startswith("depth PSNR (peak: the true depth's range)") for line in figure_lines(fig)
+    )
     lo, hi = sorted(fig[k]["reblur_rms_255"] for k in ("narrow", "wide"))
     assert lo <= fig["reblur_rms_255"] <= hi
     for k in ("narrow", "wide"):

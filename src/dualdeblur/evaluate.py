@@ -16,6 +16,7 @@ are left out on every side of every image (replicated-border effects).
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
@@ -27,6 +28,8 @@ from .colour import grey
 from .geometry import lens_cor
 from .io import read_image
 from .metrics import (
+    bad_pixel_ratio,
+    depth_psnr,
     depth_rmse,
     psnr,
     psnr_aligned,
@@ -92,7 +95,10 @@ def evaluate(result_dir, truth_dir, *, border: int = DEFAULT_BORDER) -> dict:
     dict
         ``"narrow"``, ``"wide"``: dicts of the view's figures: ``psnr`` (dB),
         ``ssim``, ``psnr_aligned`` (dB, after the best sub-pixel translation),
-        ``depth_rmse_m`` (over the pixels the source saw); with the rig, the
+        ``depth_rmse_m``, ``depth_bad_pixel_ratio`` (relative error over
+        :data:`dualdeblur.metrics.BAD_PIXEL_THRESHOLD`) and ``depth_psnr_db``
+        (peak: the true depth's range; left out for a constant true depth),
+        over the pixels the source saw; with the rig, the
         :data:`ALIGNED_LINES` figures; with the blurred view, the same figures
         of the blurred input (``*_blurred``); for the wide view, with the
         result's ``depth_wide_measured.png``, :func:`field_split` of its depth;
@@ -155,6 +161,11 @@ def evaluate(result_dir, truth_dir, *, border: int = DEFAULT_BORDER) -> dict:
                 )
         seen = _seen(masks, k)
         row["depth_rmse_m"] = depth_rmse(res[f"depth_{k}"], z, mask=seen, border=border)
+        row["depth_bad_pixel_ratio"] = bad_pixel_ratio(
+            res[f"depth_{k}"], z, mask=seen, border=border
+        )
+        with contextlib.suppress(ValueError):  # a constant true depth has no PSNR peak
+            row["depth_psnr_db"] = depth_psnr(res[f"depth_{k}"], z, mask=seen, border=border)
         field = Path(result_dir) / "depth_wide_measured.png"
         if k == "wide" and field.is_file():
             measured = read_image(field) > 0.5

@@ -9,7 +9,11 @@ Layout of a result folder::
 
     narrow.png, wide.png          deblurred images (the input's bit depth)
     depth_narrow.npy, depth_wide.npy   float32 metres
+    depth_narrow_mm.png, depth_wide_mm.png   16-bit depth in millimetres (0: unknown,
+                                  65535: that far or farther)
     depth_narrow.png, depth_wide.png   coloured previews (near = bright)
+    confidence_narrow.npy, confidence_narrow.png   the narrow depth's confidence in
+                                  [0, 1] (float32; 8-bit grey), when a depth step ran
     depth_wide_measured.png       white where the wide depth comes from stereo
     poses.npy                     (N, 3) rotation vectors of the pose grid (radians)
     mdf_narrow.npy, mdf_wide.npy  (N,) MDFs on those poses
@@ -294,9 +298,14 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
             write_image(tmp / f"{k}.png", getattr(result, k), bit_depth=bit_depth)
             z = getattr(result, f"depth_{k}").astype(np.float32)
             np.save(tmp / f"depth_{k}.npy", z)
+            write_image(tmp / f"depth_{k}_mm.png", depth_mm_image(z), bit_depth=16)
             write_image(tmp / f"depth_{k}.png", depth_preview(z))
             np.save(tmp / f"mdf_{k}.npy", getattr(result, f"mdf_{k}"))
         write_image(tmp / "depth_wide_measured.png", result.depth_wide_measured.astype(np.float32))
+        if result.depth_confidence is not None:
+            conf = np.clip(result.depth_confidence, 0, 1).astype(np.float32)
+            np.save(tmp / "confidence_narrow.npy", conf)
+            write_image(tmp / "confidence_narrow.png", conf)
         np.save(tmp / "poses.npy", result.poses)
         doc = {
             "dualdeblur_version": __version__,
@@ -314,6 +323,25 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
         if blurred is not None:
             plot_result(blurred, result, tmp / "report.png")
     return path
+
+
+def depth_mm_image(depth) -> np.ndarray:
+    """A depth map (metres) as the [0, 1] image whose 16-bit PNG holds millimetres.
+
+    Parameters
+    ----------
+    depth : (H, W) float ndarray, metres
+
+    Returns
+    -------
+    (H, W) float64 ndarray in [0, 1]
+        ``mm / 65535``: written with ``bit_depth=16`` each pixel is the depth
+        in whole millimetres; NaN (unknown) is 0, and depths from 65.535 m on
+        (``inf`` included) are 65535.
+    """
+    mm = np.rint(np.asarray(depth, np.float64) * 1000.0)
+    mm = np.where(np.isnan(mm), 0.0, np.clip(mm, 0.0, 65535.0))
+    return mm / 65535.0
 
 
 def _finite_or_none(x: float) -> float | None:

@@ -85,6 +85,15 @@ def figure_lines(fig: dict) -> list[str]:
                 for k in LENSES
             ]
             lines.append(label + ": " + ", ".join(cells))
+    if all("depth_psnr_db" in fig[k] for k in LENSES):
+        cells = [
+            f"{k} {fig[k]['depth_psnr_db']:.2f} dB / {100 * fig[k]['depth_bad_pixel_ratio']:.1f} %"
+            for k in LENSES
+        ]
+        lines.append(
+            "depth PSNR (peak: the true depth's range) / bad pixels (off by more than 5 %): "
+            + ", ".join(cells)
+        )
     lines.append(f"COR error: {fig['cor_error_m']:.3f} m")
     if fig.get("depth_trusted") is False:
         lines.append(

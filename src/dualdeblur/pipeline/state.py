@@ -54,6 +54,10 @@ class State:
         Wide-view pixels inside the narrow view's field (depth measured there).
     rgb : bool
         The latent step estimates RGB images in this iteration.
+    depth_confidence : (H, W) float32 or None
+        The last depth step's confidence in the narrow depth, in [0, 1]
+        (:attr:`dualdeblur.solve.depth.DepthEstimate.confidence`); None
+        before a depth step.
     depth_misregistration_px : float
         The last depth step's median shift across the baseline, pixels of the
         full-size narrow view (NaN if none ran).
@@ -75,6 +79,7 @@ class State:
     depth: PerLens
     depth_wide_measured: np.ndarray
     rgb: bool = False
+    depth_confidence: np.ndarray | None = None
     depth_misregistration_px: float = math.nan
     pool: MapPool = field(default_factory=MapPool)
     info: dict = field(default_factory=dict)
@@ -108,6 +113,10 @@ class Result:
     settings : Settings
     depth_misregistration_px : float
         Pixels of the full-size narrow view; NaN if no depth step measured it.
+    depth_confidence : (H, W) float32 ndarray in [0, 1], or None
+        How far the narrow depth can be trusted per pixel (the share of
+        left-right consistent stereo matches around it; 0 in occlusions, whose
+        depth is the background's); None when no depth step measured it.
     """
 
     narrow: np.ndarray
@@ -124,6 +133,7 @@ class Result:
     history: list = field(default_factory=list)
     settings: object = None
     depth_misregistration_px: float = math.nan
+    depth_confidence: np.ndarray | None = None
 
     @property
     def depth_trusted(self) -> bool:

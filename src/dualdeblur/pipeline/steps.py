@@ -97,8 +97,8 @@ def lens_operator(
 def depth_step(state: State, settings: Settings) -> None:
     """Depth of both lenses from the current latent images (thesis §5.4, step 1).
 
-    Sets ``state.depth``, ``state.depth_wide_measured`` and
-    ``state.depth_misregistration_px``
+    Sets ``state.depth``, ``state.depth_wide_measured``,
+    ``state.depth_confidence`` and ``state.depth_misregistration_px``
     (:func:`dualdeblur.solve.depth.estimate_depth`).
     """
     est = estimate_depth(
@@ -109,6 +109,7 @@ def depth_step(state: State, settings: Settings) -> None:
     )
     state.depth = {"narrow": est.narrow, "wide": est.wide}
     state.depth_wide_measured = est.wide_measured
+    state.depth_confidence = est.confidence
     # in pixels of the full-size narrow view
     state.depth_misregistration_px = est.cross_baseline_px / state.scale
 
@@ -265,7 +266,7 @@ def latent_blur(op: LensBlur):
 
 # ----------------------------------------------------------------------- the global pose
 def _warp_views(state: State, pose, interpolation: int) -> None:
-    """Warp both latent images (``interpolation``) and depth maps (nearest) by one pose."""
+    """Warp both latent images (``interpolation``), depth maps and their masks (nearest)."""
     for k in LENSES:
         op = lens_operator(state, k, np.asarray(pose, np.float64)[None, :], np.ones(1), cache=True)
         img = np.ascontiguousarray(state.latent[k], np.float32)
@@ -274,6 +275,9 @@ def _warp_views(state: State, pose, interpolation: int) -> None:
         if k == "wide":
             mask = state.depth_wide_measured.astype(np.float32)
             state.depth_wide_measured = op.warp(mask, 0, cv2.INTER_NEAREST) > 0.5
+        elif state.depth_confidence is not None and state.depth_confidence.shape == depth.shape:
+            conf = np.ascontiguousarray(state.depth_confidence, np.float32)
+            state.depth_confidence = op.warp(conf, 0, cv2.INTER_NEAREST).reshape(depth.shape)
         state.depth[k] = depth
         op.release()
 
