@@ -79,3 +79,10 @@ def test_the_command_refuses_swapped_photos_in_one_line(nw, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "look swapped" in err[0] and err[0].startswith("dualdeblur deblur:")
     assert not out.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["cap"]
+
+
+def test_deblur_refuses_settings_the_images_cannot_hold(nw):
+    with pytest.raises(ValueError, match=r"max_blur_px 200 is more than 0.25 x the longer side"):
+        deblur(nw.narrow, nw.wide, nw.rig, settings=Settings(max_blur_px=200))
+    with pytest.raises(ValueError, match=r"n_scales 12: the coarsest level of the 128x96"):
+        deblur(nw.narrow, nw.wide, nw.rig, settings=Settings(n_scales=12, max_blur_px=6))

@@ -409,7 +409,8 @@ def test_centre_output_moves_the_latent_to_the_narrow_lens_mean_pose(small_rig):
 # ----------------------------------------------------------------------- errors
 def test_depth_trusted_follows_the_misregistration():
     cap = _capture()
-    res = deblur(cap.narrow, cap.wide, cap.rig, settings=Settings(n_scales=1, iterations=1))
+    s = Settings(n_scales=1, iterations=1, max_blur_px=6)
+    res = deblur(cap.narrow, cap.wide, cap.rig, settings=s)
     for px, trusted in ((0.5, True), (-0.9, True), (1.5, False), (-3.0, False), (np.nan, True)):
         assert replace(res, depth_misregistration_px=px).depth_trusted is trusted
 

@@ -26,8 +26,7 @@ Layout of a result folder::
 from __future__ import annotations
 
 import json
-import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +36,12 @@ from ._version import __version__
 from .camera import LENSES, Rig, RigError, read_rig
 from .io import image_bit_depth, output_folder, prepare_output, read_image, write_image
 from .pipeline import Result, Settings, deblur, settings_dict
+from .pipeline.checks import (  # re-exported: the limits of a result's settings
+    MAX_BLUR_SHARE,
+    MAX_START_POSES_PER_AXIS,
+    MIN_LEVEL_SIDE_PX,
+    check_limits,
+)
 from .report import depth_preview, plot_result
 
 __all__ = [
@@ -56,19 +61,6 @@ __all__ = [
 #: The files of a capture folder (narrow image, wide image, rig), as ``dualdeblur synth``
 #: writes them.
 CAPTURE_FILES = ("narrow.png", "wide.png", "rig.toml")
-
-#: Fewest pixels on each side of both images at the pyramid's coarsest level (the
-#: MDF step leaves out 4 pixels at each border; the depth step matches windows).
-MIN_LEVEL_SIDE_PX = 12
-#: The largest blur (``max_blur_px``) is at most this share of the longer side of
-#: the image of the lens it is measured on (the one with the longer focal length).
-MAX_BLUR_SHARE = 0.25
-#: The blind loop starts at the coarsest level from every pose of the grid: at most
-#: this many per axis (pan and tilt), which bounds its memory and time.
-MAX_START_POSES_PER_AXIS = 81
-
-#: The names :func:`check_limits` gives the settings by default.
-_SETTING_NAMES = {"n_scales": "n_scales", "max_blur_px": "max_blur_px"}
 
 
 @dataclass(frozen=True)
@@ -149,88 +141,6 @@ def read_pair(narrow, wide, rig) -> BlurredPair:
     return BlurredPair(imgs[0], imgs[1], the_rig, paths, image_bit_depth(paths[0]))
 
 
-def _level_size(lens, scale: float) -> tuple[int, int]:
-    s = lens.scaled(scale)
-    return s.width, s.height
-
-
-def check_limits(rig: Rig, settings: Settings, *, names: Mapping[str, str] | None = None) -> None:
-    """Refuse settings whose work the images cannot hold, before any work.
-
-    Parameters
-    ----------
-    rig : Rig
-        The rig of the pair (its image sizes).
-    settings : Settings
-    names : mapping, optional
-        How the messages name ``n_scales`` and ``max_blur_px`` (the CLI's
-        ``--scales``, ``--max-blur-px``); default those names.
-
-    Raises
-    ------
-    ValueError
-        An image smaller than :data:`MIN_LEVEL_SIDE_PX` on a side; more scales than
-        keep the coarsest level at least that size; or a ``max_blur_px`` over
-        :data:`MAX_BLUR_SHARE` of the longer image side, or one the coarsest level
-        would start from with more than :data:`MAX_START_POSES_PER_AXIS` poses per
-        axis. Each message gives the allowed range.
-
-    Notes
-    -----
-    The level of scale ``s`` has the size :meth:`dualdeblur.camera.Lens.scaled`
-    gives; the pose grid of level ``s`` spans ``2 ceil(max_blur_px s) + 1`` poses
-    per axis (:func:`dualdeblur.poses.pose_grid`).
-    """
-    names = {**_SETTING_NAMES, **(names or {})}
-    n_opt, blur_opt = names["n_scales"], names["max_blur_px"]
-    m = MIN_LEVEL_SIDE_PX
-    for k in LENSES:
-        lens = rig.lens(k)
-        if min(lens.width, lens.height) < m:
-            raise ValueError(
-                f"the {k} image is {lens.width}x{lens.height} pixels; dualdeblur needs images "
-                f"of at least {m}x{m} pixels"
-            )
-    coarsest = settings.scales()[0]
-
-    def fits(scale: float) -> bool:
-        return all(min(_level_size(rig.lens(k), scale)) >= m for k in LENSES)
-
-    if not fits(coarsest):
-        most = 1
-        while most < settings.n_scales and fits(settings.scale_factor**most):
-            most += 1
-        k = min(LENSES, key=lambda k: min(_level_size(rig.lens(k), coarsest)))
-        w, h = _level_size(rig.lens(k), coarsest)
-        lens = rig.lens(k)
-        side = math.ceil((m - 0.5) / coarsest)
-        raise ValueError(
-            f"{n_opt} {settings.n_scales}: the coarsest level of the {lens.width}x{lens.height} "
-            f"{k} image would be {w}x{h} pixels, and each level needs at least {m} pixels a "
-            f"side; give {n_opt} 1 to {most} for these images (for {settings.n_scales} scales "
-            f"the images need at least {side} pixels a side)"
-        )
-    which = "narrow" if rig.narrow.focal_px >= rig.wide.focal_px else "wide"
-    longer = rig.lens(which)
-    by_size = MAX_BLUR_SHARE * max(longer.width, longer.height)
-    by_poses = ((MAX_START_POSES_PER_AXIS - 1) // 2) / coarsest
-    blur = settings.max_blur_px
-    if blur > by_size + 1e-9:
-        raise ValueError(
-            f"{blur_opt} {blur:g} is more than {MAX_BLUR_SHARE:g} x the longer side of the "
-            f"{longer.width}x{longer.height} {which} image: give {blur_opt} up to "
-            f"{math.floor(by_size * 10) / 10:g}"
-        )
-    if blur > by_poses + 1e-9:
-        n = 2 * math.ceil(blur * coarsest - 1e-9) + 1
-        p = MAX_START_POSES_PER_AXIS
-        raise ValueError(
-            f"{blur_opt} {blur:g} needs {n}x{n} poses at the coarsest of {settings.n_scales} "
-            f"scales, more than the {p}x{p} it may start from: give {blur_opt} up to "
-            f"{math.floor(by_poses * 10) / 10:g}, or more {n_opt} for a larger blur"
-        )
-
-
 def deblur_pair(
     pair: BlurredPair,
     out,
@@ -269,7 +179,6 @@ def deblur_pair(
         Settings the pair's size cannot hold (:func:`check_limits`).
     """
     prepare_output(out).rmdir()  # refuse an existing output before any work
-    check_limits(pair.rig, settings or Settings())
     res = deblur(pair.narrow, pair.wide, pair.rig, settings=settings, progress=progress)
     write_result(
         res,

@@ -36,16 +36,21 @@ benchmark (docs/benchmarks.md "Consistency checks").
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import cv2
 import numpy as np
 
-from ..camera import Rig
+from ..camera import LENSES, Rig
 from ..colour import grey
 from ..solve.depth import disparity_from_flow, flow_dis, warp_wide_to_narrow
+from .settings import Settings
 
 __all__ = [
     "CHECK_SIDE_PX",
+    "MAX_BLUR_SHARE",
+    "MAX_START_POSES_PER_AXIS",
+    "MIN_LEVEL_SIDE_PX",
     "MATCH_SIGMA",
     "MAX_EXPOSURE_S",
     "MIN_TEXTURE_STD",
@@ -53,6 +58,7 @@ __all__ = [
     "SIGN_SHARE",
     "SWAP_MARGIN",
     "ConsistencyError",
+    "check_limits",
     "check_pair",
 ]
 
@@ -70,6 +76,20 @@ SWAP_MARGIN = 0.1
 SIGN_MIN_PX = 0.5
 #: Share of negative disparities that calls the baseline's sign wrong.
 SIGN_SHARE = 0.8
+
+
+#: Fewest pixels on each side of both images at the pyramid's coarsest level (the
+#: MDF step leaves out 4 pixels at each border; the depth step matches windows).
+MIN_LEVEL_SIDE_PX = 12
+#: The largest blur (``max_blur_px``) is at most this share of the longer side of
+#: the image of the lens it is measured on (the one with the longer focal length).
+MAX_BLUR_SHARE = 0.25
+#: The blind loop starts at the coarsest level from every pose of the grid: at most
+#: this many per axis (pan and tilt), which bounds its memory and time.
+MAX_START_POSES_PER_AXIS = 81
+
+#: The names :func:`check_limits` gives the settings by default.
+_SETTING_NAMES = {"n_scales": "n_scales", "max_blur_px": "max_blur_px"}
 
 
 class ConsistencyError(ValueError):
@@ -177,3 +197,85 @@ def check_pair(narrow, wide, rig: Rig) -> list[str]:
                     "(a wide-frame point X is at X + baseline in the narrow frame)"
                 )
     return found
+
+
+def _level_size(lens, scale: float) -> tuple[int, int]:
+    s = lens.scaled(scale)
+    return s.width, s.height
+
+
+def check_limits(rig: Rig, settings: Settings, *, names: Mapping[str, str] | None = None) -> None:
+    """Refuse settings whose work the images cannot hold, before any work.
+
+    Parameters
+    ----------
+    rig : Rig
+        The rig of the pair (its image sizes).
+    settings : Settings
+    names : mapping, optional
+        How the messages name ``n_scales`` and ``max_blur_px`` (the CLI's
+        ``--scales``, ``--max-blur-px``); default those names.
+
+    Raises
+    ------
+    ValueError
+        An image smaller than :data:`MIN_LEVEL_SIDE_PX` on a side; more scales than
+        keep the coarsest level at least that size; or a ``max_blur_px`` over
+        :data:`MAX_BLUR_SHARE` of the longer image side, or one the coarsest level
+        would start from with more than :data:`MAX_START_POSES_PER_AXIS` poses per
+        axis. Each message gives the allowed range.
+
+    Notes
+    -----
+    The level of scale ``s`` has the size :meth:`dualdeblur.camera.Lens.scaled`
+    gives; the pose grid of level ``s`` spans ``2 ceil(max_blur_px s) + 1`` poses
+    per axis (:func:`dualdeblur.poses.pose_grid`).
+    """
+    names = {**_SETTING_NAMES, **(names or {})}
+    n_opt, blur_opt = names["n_scales"], names["max_blur_px"]
+    m = MIN_LEVEL_SIDE_PX
+    for k in LENSES:
+        lens = rig.lens(k)
+        if min(lens.width, lens.height) < m:
+            raise ValueError(
+                f"the {k} image is {lens.width}x{lens.height} pixels; dualdeblur needs images "
+                f"of at least {m}x{m} pixels"
+            )
+    coarsest = settings.scales()[0]
+
+    def fits(scale: float) -> bool:
+        return all(min(_level_size(rig.lens(k), scale)) >= m for k in LENSES)
+
+    if not fits(coarsest):
+        most = 1
+        while most < settings.n_scales and fits(settings.scale_factor**most):
+            most += 1
+        k = min(LENSES, key=lambda k: min(_level_size(rig.lens(k), coarsest)))
+        w, h = _level_size(rig.lens(k), coarsest)
+        lens = rig.lens(k)
+        side = math.ceil((m - 0.5) / coarsest)
+        raise ValueError(
+            f"{n_opt} {settings.n_scales}: the coarsest level of the {lens.width}x{lens.height} "
+            f"{k} image would be {w}x{h} pixels, and each level needs at least {m} pixels a "
+            f"side; give {n_opt} 1 to {most} for these images (for {settings.n_scales} scales "
+            f"the images need at least {side} pixels a side)"
+        )
+    which = "narrow" if rig.narrow.focal_px >= rig.wide.focal_px else "wide"
+    longer = rig.lens(which)
+    by_size = MAX_BLUR_SHARE * max(longer.width, longer.height)
+    by_poses = ((MAX_START_POSES_PER_AXIS - 1) // 2) / coarsest
+    blur = settings.max_blur_px
+    if blur > by_size + 1e-9:
+        raise ValueError(
+            f"{blur_opt} {blur:g} is more than {MAX_BLUR_SHARE:g} x the longer side of the "
+            f"{longer.width}x{longer.height} {which} image: give {blur_opt} up to "
+            f"{math.floor(by_size * 10) / 10:g}"
+        )
+    if blur > by_poses + 1e-9:
+        n = 2 * math.ceil(blur * coarsest - 1e-9) + 1
+        p = MAX_START_POSES_PER_AXIS
+        raise ValueError(
+            f"{blur_opt} {blur:g} needs {n}x{n} poses at the coarsest of {settings.n_scales} "
+            f"scales, more than the {p}x{p} it may start from: give {blur_opt} up to "
+            f"{math.floor(by_poses * 10) / 10:g}, or more {n_opt} for a larger blur"
+        )

@@ -33,7 +33,7 @@ from ..camera import LENSES, Rig, check_image_matches
 from ..colour import grey
 from ..poses import pose_grid
 from ..solve.latent import shock_filter
-from .checks import ConsistencyError, check_pair
+from .checks import ConsistencyError, check_limits, check_pair
 from .settings import Settings
 from .state import Result, State
 from .steps import (
@@ -133,12 +133,15 @@ def deblur(
         With ``check``: the pair contradicts the rig (the message names the
         field or image to fix).
     ValueError, TypeError
-        Images of other sizes than the rig's, out of [0, 1] or not finite.
+        Images of other sizes than the rig's, out of [0, 1] or not finite;
+        settings the images cannot hold (:func:`dualdeblur.pipeline.checks.check_limits`:
+        too many scales for their size, too large a ``max_blur_px``).
     """
     settings = settings or Settings()
     steps = steps or DL_BMD
     say = progress or (lambda msg: None)
     images = _check_inputs(narrow, wide, rig)
+    check_limits(rig, settings)
     if check and (problems := check_pair(images["narrow"], images["wide"], rig)):
         raise ConsistencyError("; ".join(problems))
     timings = dict.fromkeys(STAGES, 0.0)
