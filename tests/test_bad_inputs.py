@@ -442,6 +442,29 @@ def test_ctrl_c_while_the_commands_import_is_quiet(tmp_path):
     assert (proc.returncode, proc.stdout, proc.stderr) == (130, "", "")
 
 
+def test_ctrl_c_while_numpy_imports_is_quiet():
+    """SIGINT as the first heavy module (numpy) loads: ``import dualdeblur`` is light, so
+    the command's handler is in place by then: status 130, no trace."""
+    code = (
+        "import os, signal, sys\n"
+        "class Hook:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'numpy':\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "sys.meta_path.insert(0, Hook())\n"
+        "from dualdeblur.cli import main\n"
+        "sys.exit(main(['--version']))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        timeout=60,
+    )
+    assert (proc.returncode, proc.stdout, proc.stderr) == (130, "", "")
+
+
 @pytest.mark.parametrize("command", ["evaluate", "help"])
 def test_a_closed_pipe_is_quiet(capture, result, tmp_path, command):
     """``dualdeblur evaluate ... | head -1`` with the reader gone at once: quiet.

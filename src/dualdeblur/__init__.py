@@ -5,14 +5,31 @@ Mahesh Mohan, Girish and Rajagopalan, "Unconstrained Motion Deblurring for
 Dual-lens Cameras", ICCV 2019.
 """
 
-from ._version import __version__
-from .allocator import tune_allocator
-from .blur import LensBlur
-from .camera import Lens, Rig, RigError, read_rig, write_rig
-from .pipeline import Result, Settings, Steps, deblur
-from .poses import PoseGrid, carry_support, pose_grid
+import importlib
 
-__all__ = [
+from ._version import __version__
+
+# The public names load their modules on first use (PEP 562): ``import dualdeblur``
+# itself stays light, so that the ``dualdeblur`` command can install its Ctrl-C handler
+# before numpy, OpenCV and SciPy load (dualdeblur.cli).
+_EXPORTS = {
+    "tune_allocator": "allocator",
+    "LensBlur": "blur",
+    "Lens": "camera",
+    "Rig": "camera",
+    "RigError": "camera",
+    "read_rig": "camera",
+    "write_rig": "camera",
+    "Result": "pipeline",
+    "Settings": "pipeline",
+    "Steps": "pipeline",
+    "deblur": "pipeline",
+    "PoseGrid": "poses",
+    "carry_support": "poses",
+    "pose_grid": "poses",
+}
+
+__all__ = [  # the names of _EXPORTS and the version
     "Lens",
     "LensBlur",
     "PoseGrid",
@@ -29,3 +46,15 @@ __all__ = [
     "tune_allocator",
     "write_rig",
 ]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'dualdeblur' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})

@@ -12,7 +12,7 @@ No traceback reaches the user: an unexpected error (a bug) is one line
 traceback in a log file (:func:`~dualdeblur.cli._common.error_log_dir`) and
 status 1; Ctrl-C is status 130, SIGTERM 143 (both remove what was being
 written); a closed standard output (``dualdeblur evaluate ... | head -1``) ends
-the command quietly with status 141. Ctrl-C while the sub-commands are imported
+the command quietly with status 141. Ctrl-C while the modules are imported
 ends the command quietly with status 130.
 """
 
