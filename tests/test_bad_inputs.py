@@ -292,6 +292,23 @@ def test_a_damaged_result_folder_is_named(capture, result, tmp_path, capsys, dam
     _run_case(argv, capsys, tmp_path, rc=2, match=r"^dualdeblur evaluate: error: .*" + match)
 
 
+def test_the_truth_of_another_capture_is_refused(capture, result, tmp_path, capsys):
+    other = tmp_path / "other"
+    synth = [a if a != "layers-coffee" else "motorcycle" for a in SYNTH]
+    assert main([*synth, "-o", str(other)]) == 0
+    capsys.readouterr()
+    argv = ["evaluate", result, "--truth", other / "truth"]
+    _run_case(
+        argv,
+        capsys,
+        tmp_path,
+        rc=2,
+        match=r"res/narrow\.png does not look like a deblurred .*other/narrow\.png "
+        r"\(correlation -?[\d.]+, expected at least 0\.5\): is the truth folder the one of "
+        r"the capture this result was deblurred from\?$",
+    )
+
+
 # ----------------------------------------------------------------------- outputs
 def test_an_existing_output_is_never_overwritten(capture, tmp_path, capsys):
     (tmp_path / "out").mkdir()

@@ -37,6 +37,7 @@ from .metrics import (
     psnr_rotation_aligned,
     ssim,
 )
+from .pipeline.checks import smoothed_correlation
 from .results import read_result
 from .solve.depth import estimate_depth
 
@@ -127,6 +128,7 @@ def evaluate(result_dir, truth_dir, *, border: int = DEFAULT_BORDER) -> dict:
     rig = read_rig(rig_file) if rig_file.is_file() else None
     meta = json.loads((truth_dir / "truth.json").read_text())
     out = {}
+    _check_same_capture(res, capture, result_dir)
     for k in LENSES:
         sharp = read_image(truth_dir / f"{k}.png")
         z = np.load(truth_dir / f"depth_{k}.npy")
@@ -185,6 +187,32 @@ def evaluate(result_dir, truth_dir, *, border: int = DEFAULT_BORDER) -> dict:
     if "noise_sigma_255" in meta:
         out["noise_sigma_255"] = float(meta["noise_sigma_255"])
     return out
+
+
+#: Smallest correlation (after a Gaussian of 2 % of the longer side) between a
+#: result's view and the capture's blurred view for the result to be of that
+#: capture; a deblurred view of the same capture scores above 0.9 on the bench's
+#: captures, another scene near 0.
+SAME_CAPTURE_MIN_CORRELATION = 0.5
+
+
+def _check_same_capture(res: dict, capture: Path, result_dir) -> None:
+    """Refuse a truth folder whose capture is not the one the result deblurred."""
+    for k in LENSES:
+        blurred = capture / f"{k}.png"
+        if not blurred.is_file():
+            return
+        b = grey(read_image(blurred))
+        r = grey(res[k])
+        if b.shape != r.shape:
+            return  # the size check below names it
+        c = smoothed_correlation(r, b, 0.02 * max(b.shape))
+        if c < SAME_CAPTURE_MIN_CORRELATION:
+            raise ValueError(
+                f"{result_dir}/{k}.png does not look like a deblurred {blurred} (correlation "
+                f"{c:.2f}, expected at least {SAME_CAPTURE_MIN_CORRELATION}): is the truth "
+                "folder the one of the capture this result was deblurred from?"
+            )
 
 
 def field_split(depth, depth_truth, measured, *, seen=None, border: int = DEFAULT_BORDER) -> dict:

@@ -60,6 +60,7 @@ __all__ = [
     "ConsistencyError",
     "check_limits",
     "check_pair",
+    "smoothed_correlation",
 ]
 
 #: Longest exposure window (seconds) of a hand-held shot.
@@ -123,8 +124,22 @@ def _small(img: np.ndarray, k: float) -> np.ndarray:
     return cv2.resize(g, size, interpolation=cv2.INTER_AREA)
 
 
-def _ncc(a: np.ndarray, b: np.ndarray, sigma: float) -> float:
-    """Normalised cross-correlation of two images after a Gaussian of ``sigma`` px."""
+def smoothed_correlation(a: np.ndarray, b: np.ndarray, sigma: float) -> float:
+    """Normalised cross-correlation of two grey images after a Gaussian of ``sigma`` px.
+
+    Parameters
+    ----------
+    a, b : (H, W) float ndarray
+        Images of one size.
+    sigma : float, pixels
+        The Gaussian's standard deviation; ``2 sigma`` pixels at each border
+        (replicated by the blur) are left out.
+
+    Returns
+    -------
+    float in [-1, 1]
+        0 when either image is constant there.
+    """
     a = cv2.GaussianBlur(a, (0, 0), sigma)
     b = cv2.GaussianBlur(b, (0, 0), sigma)
     m = max(1, int(math.ceil(2 * sigma)))  # the borders replicate: leave them out
@@ -171,8 +186,8 @@ def check_pair(narrow, wide, rig: Rig) -> list[str]:
     sigma = MATCH_SIGMA * max(n_img.shape)
     ratio = rig.narrow.focal_px / rig.wide.focal_px
     if abs(math.log(ratio)) > math.log(1.2) and n_img.shape == w_img.shape:
-        as_given = _ncc(n_img, warp_wide_to_narrow(w_img, small_rig), sigma)
-        swapped = _ncc(w_img, warp_wide_to_narrow(n_img, small_rig), sigma)
+        as_given = smoothed_correlation(n_img, warp_wide_to_narrow(w_img, small_rig), sigma)
+        swapped = smoothed_correlation(w_img, warp_wide_to_narrow(n_img, small_rig), sigma)
         if swapped > as_given + SWAP_MARGIN:
             longer = "narrow" if ratio > 1 else "wide"
             return [
