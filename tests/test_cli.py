@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from dualdeblur._version import __version__
+from dualdeblur.camera import read_rig
 from dualdeblur.cli import EXIT_USAGE, CLIError, build_parser, main, run_command
 from dualdeblur.cli.deblur import settings_from_args
 from dualdeblur.cli.evaluate import figure_lines
@@ -380,6 +381,10 @@ def test_deblur_evaluate_round_trip(capture, tmp_path, capsys):
     z = np.load(out / "depth_narrow.npy")
     assert mm.dtype == np.uint16 and mm.shape == z.shape
     np.testing.assert_allclose(mm / 1000.0, np.minimum(z, 65.535), atol=5e-4)
+    d = np.load(out / "disparity_narrow.npy")
+    rig = read_rig(capture / "rig.toml")
+    b = np.hypot(*rig.baseline[:2])
+    np.testing.assert_allclose(d * z, rig.narrow.focal_px * b, rtol=1e-5)
     conf = np.load(out / "confidence_narrow.npy")
     assert conf.shape == z.shape and 0 <= conf.min() and conf.max() <= 1
     meta = json.loads((out / "result.json").read_text())

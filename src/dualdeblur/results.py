@@ -14,6 +14,8 @@ Layout of a result folder::
     depth_narrow.png, depth_wide.png   coloured previews (near = bright)
     confidence_narrow.npy, confidence_narrow.png   the narrow depth's confidence in
                                   [0, 1] (float32; 8-bit grey), when a depth step ran
+    disparity_narrow.npy          float32 pixels along the baseline, f_n |baseline| / depth
+                                  (written when the rig is known, as by ``deblur``)
     depth_wide_measured.png       white where the wide depth comes from stereo
     poses.npy                     (N, 3) rotation vectors of the pose grid (radians)
     mdf_narrow.npy, mdf_wide.npy  (N,) MDFs on those poses
@@ -186,11 +188,14 @@ def deblur_pair(
         blurred={"narrow": pair.narrow, "wide": pair.wide},
         bit_depth=pair.bit_depth,
         meta={"inputs": [str(p) for p in pair.paths]},
+        rig=pair.rig,
     )
     return res
 
 
-def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta=None) -> Path:
+def write_result(
+    result: Result, path, *, blurred=None, bit_depth: int = 8, meta=None, rig: Rig | None = None
+) -> Path:
     """Write a result folder (never overwrites; whole or not at all).
 
     Parameters
@@ -200,6 +205,8 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
     blurred : {"narrow", "wide": (H, W, 3)} optional, for the report figure
     bit_depth : 8 or 16, of the deblurred PNGs
     meta : dict, optional, extra entries for ``result.json`` (inputs, …)
+    rig : Rig, optional
+        The pair's rig: with it, also the narrow disparity ``disparity_narrow.npy``.
     """
     path = Path(path)
     with output_folder(path) as tmp:
@@ -211,6 +218,11 @@ def write_result(result: Result, path, *, blurred=None, bit_depth: int = 8, meta
             write_image(tmp / f"depth_{k}.png", depth_preview(z))
             np.save(tmp / f"mdf_{k}.npy", getattr(result, f"mdf_{k}"))
         write_image(tmp / "depth_wide_measured.png", result.depth_wide_measured.astype(np.float32))
+        b = 0.0 if rig is None else float(np.hypot(*np.asarray(rig.baseline)[:2]))
+        if b > 0:
+            with np.errstate(divide="ignore"):
+                d = rig.narrow.focal_px * b / result.depth_narrow.astype(np.float64)
+            np.save(tmp / "disparity_narrow.npy", d.astype(np.float32))
         if result.depth_confidence is not None:
             conf = np.clip(result.depth_confidence, 0, 1).astype(np.float32)
             np.save(tmp / "confidence_narrow.npy", conf)
