@@ -14,11 +14,21 @@ conversion, median filter, wide depth).
 ``--scale`` runs the same at a coarser image scale (the source resized before
 simulating), as the pipeline's coarse levels see it.
 
+The matcher ``opencv-sgbm`` is the baseline: OpenCV's semi-global matcher
+alone on the narrow image and the wide image mapped into its geometry
+(``warp_wide_to_narrow``), with the parameters of OpenCV's stereo sample
+(``P1 = 8 b^2``, ``P2 = 32 b^2``, uniqueness 10, speckle window 100 / range 2,
+``disp12MaxDiff`` 1, 3-way mode), the block side ``--baseline-block`` (best of
+3, 5, 7, 9 on the sharp pairs: 5), invalid pixels filled with the farther
+nearest valid value on their row; no left-right check of ours, no sub-pixel
+step, no weighted median. It needs a baseline along +x (the bundled rigs').
+
 Usage::
 
     python benchmarks/bench_depth.py [--config narrow-wide narrow-narrow wide-wide]
         [--seed 0 1] [--matcher sgbm flow] [--flow dis] [--dis-min-size 256]
         [--scale 1.0] [--repeat 1] [--median-px 5] [--json rows.json]
+        [--matcher opencv-sgbm --baseline-block 5]
 """
 
 from __future__ import annotations
@@ -30,25 +40,73 @@ import time
 import cv2
 import numpy as np
 
+from dualdeblur.colour import grey
 from dualdeblur.data import SCENES, load_scene
 from dualdeblur.metrics.depth import bad_pixel_ratio, depth_psnr, depth_rmse
 from dualdeblur.solve.depth import (
     DIS_MIN_SIZE_PX,
     FLOW_METHODS,
     MATCHERS,
+    DepthEstimate,
     estimate_depth,
     flow_dis,
+    warp_wide_to_narrow,
 )
 from dualdeblur.synth import simulate
 
 CONFIGS = ("narrow-wide", "narrow-narrow", "wide-wide")
+#: The baseline matcher of this script (not a matcher of the depth step).
+BASELINE = "opencv-sgbm"
+
+
+def opencv_sgbm_depth(narrow, wide, rig, *, block=5, depth_bounds=(0.1, 100.0)):
+    """OpenCV's SGBM alone (module docstring): the narrow depth, metres."""
+    b = np.asarray(rig.baseline, np.float64)
+    if not (b[0] > 0 and abs(b[1]) < 1e-12):
+        raise ValueError(f"the opencv-sgbm baseline needs a baseline along +x, got {b.tolist()}")
+    fb = rig.narrow.focal_px * b[0]
+    n_disp = 16 * int(np.ceil((fb / depth_bounds[0] + 1) / 16))
+    to_u8 = lambda a: np.round(np.clip(a, 0, 1) * 255).astype(np.uint8)  # noqa: E731
+    left = to_u8(grey(np.asarray(narrow, np.float32)))
+    right = to_u8(grey(warp_wide_to_narrow(np.asarray(wide, np.float32), rig)))
+    pad = n_disp
+    lp = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+    rp = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+    sgbm = cv2.StereoSGBM_create(
+        minDisparity=0,
+        numDisparities=n_disp,
+        blockSize=block,
+        P1=8 * block * block,
+        P2=32 * block * block,
+        disp12MaxDiff=1,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+    )
+    d = sgbm.compute(lp, rp)[:, pad:].astype(np.float32) / 16.0
+    good = d > 0
+    h, w = d.shape
+    cols = np.broadcast_to(np.arange(w), (h, w))
+    rows = np.arange(h)[:, None]
+    left_i = np.maximum.accumulate(np.where(good, cols, -1), axis=1)
+    right_i = np.minimum.accumulate(np.where(good, cols, w)[:, ::-1], axis=1)[:, ::-1]
+    dl = np.where(left_i >= 0, d[rows, np.clip(left_i, 0, w - 1)], np.inf)
+    dr = np.where(right_i < w, d[rows, np.clip(right_i, 0, w - 1)], np.inf)
+    d = np.where(good, d, np.minimum(dl, dr))
+    d[~np.isfinite(d)] = fb / depth_bounds[1]
+    z = np.clip(fb / np.maximum(d, fb / depth_bounds[1]), *depth_bounds).astype(np.float32)
+    return DepthEstimate(narrow=z, wide=z, wide_measured=good, disparity=d)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", nargs="+", default=list(CONFIGS), choices=CONFIGS)
     ap.add_argument("--seed", nargs="+", type=int, default=[0, 1])
-    ap.add_argument("--matcher", nargs="+", default=["sgbm", "flow"], choices=MATCHERS)
+    ap.add_argument(
+        "--matcher", nargs="+", default=["sgbm", "flow"], choices=[*MATCHERS, BASELINE]
+    )
+    ap.add_argument("--baseline-block", type=int, default=5, help="opencv-sgbm's block side")
     ap.add_argument("--flow", default="dis", choices=FLOW_METHODS)
     ap.add_argument(
         "--dis-min-size",
@@ -77,7 +135,7 @@ def main(argv=None):
         f"repeat={args.repeat}"
     )
     head = (
-        f"{'config':13s} {'scene':16s} {'seed':>4s} {'pair':5s} {'matcher':7s} "
+        f"{'config':13s} {'scene':16s} {'seed':>4s} {'pair':5s} {'matcher':11s} "
         f"{'PSNR dB':>7s} {'RMSE m':>7s} {'bad %':>6s} {'MedAE m':>8s} {'ms':>6s}"
     )
     print(head)
@@ -100,14 +158,17 @@ def main(argv=None):
                         times = []
                         for _ in range(max(1, args.repeat)):
                             t0 = time.perf_counter()
-                            est = estimate_depth(
-                                n,
-                                w,
-                                cap.rig,
-                                flow=flow,
-                                matcher=matcher,
-                                median_px=args.median_px,
-                            )
+                            if matcher == BASELINE:
+                                est = opencv_sgbm_depth(n, w, cap.rig, block=args.baseline_block)
+                            else:
+                                est = estimate_depth(
+                                    n,
+                                    w,
+                                    cap.rig,
+                                    flow=flow,
+                                    matcher=matcher,
+                                    median_px=args.median_px,
+                                )
                             times.append(time.perf_counter() - t0)
                         z, zt = est.narrow, t.depth_narrow
                         row = dict(
@@ -125,7 +186,7 @@ def main(argv=None):
                         )
                         rows.append(row)
                         print(
-                            f"{config:13s} {name:16s} {seed:4d} {pair:5s} {matcher:7s} "
+                            f"{config:13s} {name:16s} {seed:4d} {pair:5s} {matcher:11s} "
                             f"{row['psnr_db']:7.2f} {row['rmse_m']:7.3f} {100 * row['bad']:6.2f} "
                             f"{row['medae_m']:8.4f} {row['ms']:6.1f}",
                             flush=True,
@@ -138,7 +199,7 @@ def main(argv=None):
             CONFIGS.index(k[0]),
             SCENES.index(k[1]),
             k[2] != "sharp",
-            MATCHERS.index(k[3]),
+            [*MATCHERS, BASELINE].index(k[3]),
         ),
     )
     for key in keys:
@@ -148,7 +209,7 @@ def main(argv=None):
             for f in ("psnr_db", "rmse_m", "bad", "medae_m", "ms")
         }
         print(
-            f"{key[0]:13s} {key[1]:16s} {'':4s} {key[2]:5s} {key[3]:7s} {m['psnr_db']:7.2f} "
+            f"{key[0]:13s} {key[1]:16s} {'':4s} {key[2]:5s} {key[3]:11s} {m['psnr_db']:7.2f} "
             f"{m['rmse_m']:7.3f} {100 * m['bad']:6.2f} {m['medae_m']:8.4f} {m['ms']:6.1f}"
         )
     if args.json:
