@@ -437,36 +437,23 @@ def test_a_signal_during_the_work_cleans_up(capture, tmp_path, sig, rc):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_ctrl_c_while_the_commands_import_is_quiet(tmp_path):
-    """SIGINT arrives while ``dualdeblur.cli`` imports its sub-commands: status 130, no trace."""
+@pytest.mark.parametrize(
+    "preload, module",
+    [
+        # the sub-commands' imports (matplotlib, scipy, ...) after the package's
+        ("import dualdeblur", "dualdeblur.cli.synth"),
+        # the first heavy module: ``import dualdeblur`` is light, so the command's
+        # handler is in place by then
+        ("pass", "numpy"),
+    ],
+)
+def test_ctrl_c_while_the_command_imports_is_quiet(preload, module):
+    """SIGINT arrives while ``dualdeblur.cli`` imports ``module``: status 130, no trace."""
     code = (
-        "import os, signal, sys, dualdeblur\n"
+        f"import os, signal, sys\n{preload}\n"
         "class Hook:\n"
         "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name == 'dualdeblur.cli.synth':\n"
-        "            os.kill(os.getpid(), signal.SIGINT)\n"
-        "sys.meta_path.insert(0, Hook())\n"
-        "from dualdeblur.cli import main\n"
-        "sys.exit(main(['--version']))\n"
-    )
-    proc = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-        timeout=60,
-    )
-    assert (proc.returncode, proc.stdout, proc.stderr) == (130, "", "")
-
-
-def test_ctrl_c_while_numpy_imports_is_quiet():
-    """SIGINT as the first heavy module (numpy) loads: ``import dualdeblur`` is light, so
-    the command's handler is in place by then: status 130, no trace."""
-    code = (
-        "import os, signal, sys\n"
-        "class Hook:\n"
-        "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name == 'numpy':\n"
+        f"        if name == {module!r}:\n"
         "            os.kill(os.getpid(), signal.SIGINT)\n"
         "sys.meta_path.insert(0, Hook())\n"
         "from dualdeblur.cli import main\n"
