@@ -29,6 +29,7 @@ Usage::
         [--seed 0 1] [--matcher sgbm flow] [--flow dis] [--dis-min-size 256]
         [--scale 1.0] [--repeat 1] [--median-px 5] [--json rows.json]
         [--matcher opencv-sgbm --baseline-block 5]
+    python benchmarks/bench_depth.py --boundary-ceiling
 """
 
 from __future__ import annotations
@@ -52,11 +53,37 @@ from dualdeblur.solve.depth import (
     flow_dis,
     warp_wide_to_narrow,
 )
+from dualdeblur.solve.stereo import fill_farther_along_rows
 from dualdeblur.synth import simulate
 
 CONFIGS = ("narrow-wide", "narrow-narrow", "wide-wide")
 #: The baseline matcher of this script (not a matcher of the depth step).
 BASELINE = "opencv-sgbm"
+
+
+def boundary_ceiling(config: str = "narrow-narrow") -> None:
+    """Print what one-pixel boundary errors cost in depth PSNR, from the truth alone.
+
+    Per scene (370x250, seed 0): every depth boundary moved one pixel towards
+    the background (a 3x3 erosion of the true depth), all else exact; and on
+    the boundary pixels (3x3 depth range over 5 %) a random side each.
+    """
+    rng = np.random.default_rng(0)
+    kernel = np.ones((3, 3), np.uint8)
+    for name in SCENES:
+        sc = load_scene(name)
+        cap = simulate(sc.image, sc.depth, config=config, rng=0, noise=0)
+        z = cap.truth.depth_narrow.astype(np.float32)
+        ok = ~cap.truth.masks["disoccluded_narrow"]
+        lo, hi = cv2.erode(z, kernel), cv2.dilate(z, kernel)
+        edge = (hi - lo) > 0.05 * z
+        mixed = np.where(edge, np.where(rng.random(z.shape) < 0.5, lo, hi), z)
+        print(
+            f"{name:17s} boundary pixels {100 * edge[ok].mean():.1f} %; every boundary 1 px "
+            f"off: {depth_psnr(lo, z, mask=ok):.1f} dB; a random side on each boundary "
+            f"pixel: {depth_psnr(mixed, z, mask=ok):.1f} dB, "
+            f"{100 * bad_pixel_ratio(mixed, z, mask=ok):.1f} % bad"
+        )
 
 
 def opencv_sgbm_depth(narrow, wide, rig, *, block=5, depth_bounds=(0.1, 100.0)):
@@ -86,15 +113,7 @@ def opencv_sgbm_depth(narrow, wide, rig, *, block=5, depth_bounds=(0.1, 100.0)):
     )
     d = sgbm.compute(lp, rp)[:, pad:].astype(np.float32) / 16.0
     good = d > 0
-    h, w = d.shape
-    cols = np.broadcast_to(np.arange(w), (h, w))
-    rows = np.arange(h)[:, None]
-    left_i = np.maximum.accumulate(np.where(good, cols, -1), axis=1)
-    right_i = np.minimum.accumulate(np.where(good, cols, w)[:, ::-1], axis=1)[:, ::-1]
-    dl = np.where(left_i >= 0, d[rows, np.clip(left_i, 0, w - 1)], np.inf)
-    dr = np.where(right_i < w, d[rows, np.clip(right_i, 0, w - 1)], np.inf)
-    d = np.where(good, d, np.minimum(dl, dr))
-    d[~np.isfinite(d)] = fb / depth_bounds[1]
+    d = fill_farther_along_rows(d, good)
     z = np.clip(fb / np.maximum(d, fb / depth_bounds[1]), *depth_bounds).astype(np.float32)
     return DepthEstimate(narrow=z, wide=z, wide_measured=good, disparity=d)
 
@@ -118,7 +137,15 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--median-px", type=int, default=5)
     ap.add_argument("--json", default=None, help="write every row to this file")
+    ap.add_argument(
+        "--boundary-ceiling",
+        action="store_true",
+        help="only print the depth PSNR of one-pixel boundary errors of the truth",
+    )
     args = ap.parse_args(argv)
+    if args.boundary_ceiling:
+        boundary_ceiling()
+        return
     flow = args.flow
     if args.dis_min_size != DIS_MIN_SIZE_PX:
         if not flow.startswith("dis"):

@@ -198,7 +198,7 @@ def check_pair(narrow, wide, rig: Rig) -> list[str]:
             ]
     b = np.asarray(rig.baseline, np.float64)[:2]
     if float(np.hypot(*b)) > 0:
-        flow = flow_dis(n_img, grey(warp_wide_to_narrow(w_img, small_rig)))
+        flow = flow_dis(n_img, warp_wide_to_narrow(w_img, small_rig))
         d = disparity_from_flow(flow, b)
         d = d[np.isfinite(d) & (np.abs(d) >= SIGN_MIN_PX)]
         if d.size >= 0.05 * n_img.size:

@@ -210,7 +210,7 @@ def deblur(
         history=history,
         settings=settings,
         depth_misregistration_px=float(state.depth_misregistration_px),
-        depth_confidence=_confidence_at(state),
+        depth_confidence=state.depth_confidence,
     )
 
 
@@ -257,20 +257,7 @@ def _start_scale(
         depth={k: _resize_nearest(prev.depth[k], rig_s.lens(k)) for k in LENSES},
         depth_wide_measured=_resize_nearest(prev.depth_wide_measured, rig_s.wide),
         depth_misregistration_px=prev.depth_misregistration_px,
-        depth_confidence=(
-            None
-            if prev.depth_confidence is None
-            else _resize_nearest(prev.depth_confidence, rig_s.narrow)
-        ),
     )
-
-
-def _confidence_at(state: State) -> np.ndarray | None:
-    """The last depth step's confidence at the narrow view's full size (None if none ran)."""
-    c = state.depth_confidence
-    if c is None:
-        return None
-    return _resize_nearest(np.asarray(c, np.float32), state.rig.narrow)
 
 
 def _finite_or_none(x: float) -> float | None:

@@ -61,6 +61,7 @@ __all__ = [
     "WM_REJECTED_WEIGHT",
     "WM_STEP_PX",
     "StereoMatch",
+    "fill_farther_along_rows",
     "guided_filter",
     "match_sgbm",
     "rectifying_affine",
@@ -184,8 +185,24 @@ def _sgbm(left: np.ndarray, right: np.ndarray, d_min: int, n_disp: int) -> np.nd
     return d
 
 
-def _fill_farther_along_rows(d: np.ndarray, good: np.ndarray) -> np.ndarray:
-    """Rejected pixels take the smaller disparity of the nearest good pixels on their row."""
+def fill_farther_along_rows(d: np.ndarray, good: np.ndarray) -> np.ndarray:
+    """Rejected pixels take the smaller disparity of the nearest good pixels on their row.
+
+    Parameters
+    ----------
+    d : (H, W) float ndarray, pixels
+        Disparities (any value where ``good`` is False).
+    good : (H, W) bool ndarray
+        The pixels to keep.
+
+    Returns
+    -------
+    (H, W) ndarray
+        ``d`` where ``good``; elsewhere the smaller (farther) of the nearest
+        good values to the left and right on the row (the background of an
+        occlusion); rows without a good pixel take the median of all good ones
+        (0 if none).
+    """
     h, w = d.shape
     cols = np.broadcast_to(np.arange(w)[None, :], (h, w))
     rows = np.broadcast_to(np.arange(h)[:, None], (h, w))
@@ -484,7 +501,7 @@ def match_sgbm(narrow, wide, rig: Rig, d_range: tuple[float, float]) -> StereoMa
     good &= in_narrow
 
     # 4) occlusions: the farther neighbour; speckles: a 3x3 median
-    d = _fill_farther_along_rows(np.nan_to_num(d_l, nan=0.0), good).astype(np.float32)
+    d = fill_farther_along_rows(np.nan_to_num(d_l, nan=0.0), good).astype(np.float32)
     d = cv2.medianBlur(d, 3)
 
     # 5) sub-pixel step, 6) edge-aware weighted median
