@@ -266,3 +266,47 @@ def test_forward_strip_by_strip_equals_the_whole_image(rng, monkeypatch):
     monkeypatch.setattr(blur_module, "_STRIP_BYTES", 20 * 64 * 16)  # 20-row strips (3 of them)
     np.testing.assert_array_equal(op.forward(x), whole)
     np.testing.assert_array_equal(op.adjoint_warp(x), whole_adj)
+
+
+# ------------------------------------------------------- lenses that are not parallel
+def test_rotated_rig_blur_is_the_shaken_rotated_lens():
+    """One shake pose Q on a rig whose narrow lens is turned by R (COR at the wide lens):
+    the narrow operator's image equals the narrow view rendered at pose R Q directly."""
+    from scipy.spatial.transform import Rotation
+
+    from dualdeblur.synth import make_rig, render_view
+
+    rng = np.random.default_rng(5)
+    small = rng.random((24, 32, 3)).astype(np.float32)
+    src = cv2.resize(small, (256, 192), interpolation=cv2.INTER_CUBIC).clip(0, 1)
+    dep = np.full((192, 256), 1.5, np.float32)
+    R = np.radians([4.0, 0.0, 0.0])
+    q = np.radians([[0.0, 3.0, 0.0]])  # a pan in the wide frame
+    rig = make_rig("narrow-narrow", (96, 72), rotation=R, cor=(0.0, 0.0, 0.0))
+    K_src = Lens.from_mm35(256, 192, 26.0).K
+    view, z, _ = render_view(src, dep, K_src, rig.narrow, rig.baseline, rotation=R)
+    # the rig turned by Q about the wide lens: the narrow frame is R Q (X) + b
+    RQ = (Rotation.from_rotvec(R) * Rotation.from_rotvec(q[0])).as_rotvec()
+    shaken, _, _ = render_view(src, dep, K_src, rig.narrow, rig.baseline, rotation=RQ)
+    op = LensBlur.from_rig(rig, "narrow", z, q, [1.0], cache_maps=False)
+    inner = (slice(10, -10), slice(10, -10))
+
+    def err(img):
+        return float(np.mean(np.abs(img - shaken)[inner]))
+
+    assert err(op.forward(view)) < 0.01
+    # the same pose without the conjugation (the wide frame's q in the narrow lens) is worse
+    plain = LensBlur(rig.narrow, z, q, [1.0], rig.lens_cor("narrow"), cache_maps=False)
+    assert err(plain.forward(view)) > 1.3 * err(op.forward(view))
+
+
+def test_rotated_rig_operator_passes_the_dot_test():
+    from dualdeblur.synth import make_rig
+
+    rng = np.random.default_rng(2)
+    rig = make_rig("narrow-wide", (64, 48), rotation=np.radians([0.5, -1.0, 0.7]))
+    rig = rig.with_cor([0.02, 0.1, -0.15])
+    op = LensBlur.from_rig(
+        rig, "narrow", rng.uniform(0.5, 2.0, (48, 64)), rng.normal(0, 0.02, (7, 3)), rng.random(7)
+    )
+    assert dot_test(op, rng=1) < 1e-5

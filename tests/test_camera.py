@@ -353,3 +353,49 @@ def test_read_rig_returns_a_valid_rig_or_raises_rig_error(tmp_path, doc):
     assert np.all(np.isfinite(rig.baseline)) and np.linalg.norm(rig.cor) <= MAX_COR_M
     again = read_rig(write_rig(rig, tmp_path / "again.toml"))  # what is read can be written
     assert again.narrow == rig.narrow and again.wide == rig.wide
+
+
+# ------------------------------------------------------- the lenses' relative rotation
+def _rotated_rig(deg=(0.4, -0.7, 0.2)):
+    from dualdeblur.synth import make_rig
+
+    return make_rig("narrow-wide", (96, 64), rotation=np.radians(deg))
+
+
+def test_rotation_round_trips_through_the_rig_file_in_degrees(tmp_path):
+    rig = _rotated_rig()
+    path = write_rig(rig, tmp_path / "rig.toml")
+    assert "rotation_deg = [" in path.read_text()
+    back = read_rig(path)
+    np.testing.assert_allclose(back.rotation, rig.rotation, atol=1e-12)
+    np.testing.assert_allclose(np.degrees(back.rotation), [0.4, -0.7, 0.2])
+
+
+def test_parallel_lenses_write_no_rotation(tmp_path):
+    from dualdeblur.synth import make_rig
+
+    text = write_rig(make_rig("narrow-wide", (96, 64)), tmp_path / "rig.toml").read_text()
+    assert "rotation_deg =" not in text
+
+
+def test_lens_poses_are_the_shake_seen_in_the_lens_frame():
+    from scipy.spatial.transform import Rotation
+
+    rig = _rotated_rig((3.0, -2.0, 1.0))
+    q = np.array([[0.01, -0.02, 0.005], [0.0, 0.0, 0.03]])
+    R = Rotation.from_rotvec(rig.rotation).as_matrix()
+    got = Rotation.from_rotvec(rig.lens_poses("narrow", q)).as_matrix()
+    want = R @ Rotation.from_rotvec(q).as_matrix() @ R.T
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    np.testing.assert_array_equal(rig.lens_poses("wide", q), q)
+    # the COR in the narrow frame: R c + b
+    rig = rig.with_cor([0.0, 0.1, -0.2])
+    np.testing.assert_allclose(rig.lens_cor("narrow"), R @ [0.0, 0.1, -0.2] + rig.baseline)
+    np.testing.assert_allclose(rig.lens_cor("wide"), [0.0, 0.1, -0.2])
+
+
+def test_a_rotation_beyond_a_module_tolerance_is_refused():
+    with pytest.raises(RigError, match=r"turns the narrow lens 6 degrees.*within 5 degrees"):
+        _rotated_rig((0.0, 6.0, 0.0))
+    with pytest.raises(RigError, match=r"rotation_deg must be three numbers \[x, y, z\] \(deg"):
+        Rig.from_dict({**_rotated_rig().to_dict(), "rotation_deg": [1.0, 2.0]})

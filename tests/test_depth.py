@@ -322,3 +322,40 @@ def test_auto_matcher_is_sgbm_on_large_images_and_the_flow_on_small_ones():
     auto, sgbm = (estimate_depth(*pair, matcher=m) for m in ("auto", "sgbm"))
     np.testing.assert_array_equal(auto.narrow, sgbm.narrow)
     np.testing.assert_array_equal(auto.confidence, sgbm.confidence)
+
+
+# ------------------------------------------------------- lenses that are not parallel
+@pytest.mark.parametrize("matcher", ["flow", "sgbm"])
+def test_depth_of_a_rotated_rig_recovers_truth_and_needs_the_rotation(matcher):
+    from dataclasses import replace
+
+    img, dep = two_layer_scene()
+    rot = np.radians([0.8, -1.5, 1.0])
+    cap = simulate(
+        img, dep, config="narrow-wide", rng=0, noise=0, baseline=(0.03, 0, 0), rotation=rot
+    )
+    t = cap.truth
+    ok = ~t.masks["disoccluded_narrow"]
+
+    def error(rig):
+        est = estimate_depth(t.narrow, t.wide, rig, matcher=matcher)
+        return float(np.median(np.abs(est.narrow - t.depth_narrow)[ok] / t.depth_narrow[ok]))
+
+    assert error(cap.rig) < 0.12
+    assert error(replace(cap.rig, rotation=np.zeros(3))) > 2 * error(cap.rig)
+
+
+def test_warp_wide_to_narrow_undoes_the_rotation_for_far_points():
+    img = texture(96, 128, seed=3)
+    dep = np.full((96, 128), 1e4, np.float32)  # far: no parallax
+    rot = np.radians([1.0, 2.0, -1.5])
+    cap = simulate(img, dep, config="narrow-wide", rng=0, noise=0, rotation=rot)
+    t = cap.truth
+    warped = warp_wide_to_narrow(t.wide, cap.rig)
+    inner = (slice(6, -6), slice(6, -6))
+    err = np.abs(grey(warped) - grey(t.narrow))[inner]
+    assert np.median(err) < 0.02
+    from dataclasses import replace
+
+    parallel = warp_wide_to_narrow(t.wide, replace(cap.rig, rotation=np.zeros(3)))
+    assert np.median(np.abs(grey(parallel) - grey(t.narrow))[inner]) > 2 * np.median(err)

@@ -9,6 +9,7 @@ from dualdeblur.geometry import (
     pan_tilt_jacobian,
     pixel_grid,
     rotation_matrices,
+    splat_depth,
     unmap_pixels,
 )
 
@@ -123,3 +124,35 @@ def test_pan_tilt_jacobian_grows_with_a_cor_behind_and_a_near_scene():
     near = np.abs(pan_tilt_jacobian(lens, 1.0, cor=(0, 0, -0.5))).max()
     # X' = R (X - c) + c: a COR 0.5 m behind the lens adds (0.5 / Z) f of motion
     assert near == pytest.approx(far * 1.5, rel=1e-3)
+
+
+def test_splat_depth_with_a_rotation_is_the_3d_construction():
+    from dualdeblur.camera import Lens
+
+    rng = np.random.default_rng(4)
+    src = Lens(40, 30, 50.0)
+    view = Lens(64, 48, 70.0)
+    rot = np.radians([1.5, -2.0, 4.0])
+    b = np.array([0.02, -0.01, 0.0])
+    depth = rng.uniform(0.8, 3.0, src.shape)
+    z = splat_depth(depth, src.K, view.K, view.shape, b, rotation=rot)
+    # each source pixel, moved in 3-D and projected, finds its own depth in a 2x2 cell
+    ys, xs = np.mgrid[0:30, 0:40]
+    X = (
+        depth.ravel()[:, None]
+        * (np.linalg.inv(src.K) @ np.stack([xs.ravel(), ys.ravel(), np.ones(1200)])).T
+    )
+    Y = X @ rotation_matrices(rot).T + b
+    p = Y @ view.K.T
+    u, v = p[:, 0] / p[:, 2], p[:, 1] / p[:, 2]
+    inside = (u >= 0) & (u < 63) & (v >= 0) & (v < 47)
+    assert inside.sum() > 1000
+    cell = z[np.floor(v[inside]).astype(int), np.floor(u[inside]).astype(int)]
+    # the z-buffer keeps the nearest: never farther than the point's own view depth
+    assert np.all(cell <= Y[inside, 2] + 1e-9)
+    assert np.median(np.abs(cell - Y[inside, 2]) / Y[inside, 2]) < 0.05
+    # no rotation: the parallel formula, exactly
+    np.testing.assert_array_equal(
+        splat_depth(depth, src.K, view.K, view.shape, b),
+        splat_depth(depth, src.K, view.K, view.shape, b, rotation=np.zeros(3)),
+    )

@@ -29,7 +29,7 @@ import cv2
 import numpy as np
 
 from .camera import Lens, check_image_matches
-from .geometry import lens_cor, map_pixels, pose_projections, unmap_pixels
+from .geometry import map_pixels, pose_projections, unmap_pixels
 
 __all__ = [
     "LensBlur",
@@ -311,12 +311,16 @@ class LensBlur:
     def from_rig(cls, rig, which: str, depth, poses, mdf, **kwargs) -> LensBlur:
         """Operator of the ``"narrow"`` or ``"wide"`` lens of a rig.
 
-        The COR in the lens frame is ``rig.cor + baseline`` for the narrow
-        lens and ``rig.cor`` for the wide (reference) lens.
+        ``poses`` are wide-frame rotation vectors (the MDFs' pose grid); the
+        operator holds them in the lens's own frame, ``R q`` for the narrow
+        lens (:meth:`dualdeblur.camera.Rig.lens_poses`), and the COR in the
+        lens frame, ``R rig.cor + baseline`` for the narrow lens and
+        ``rig.cor`` for the wide (reference) lens (``R = I`` for parallel
+        lenses).
         """
         lens = rig.lens(which)
-        cor = lens_cor(rig.cor, rig.lens_baseline(which))
-        return cls(lens, depth, poses, mdf, cor, **kwargs)
+        cor = rig.lens_cor(which)
+        return cls(lens, depth, rig.lens_poses(which, poses), mdf, cor, **kwargs)
 
     def with_mdf(self, mdf) -> LensBlur:
         """The same operator with another MDF (shares the warp-map cache)."""

@@ -4,9 +4,11 @@ Conventions
 -----------
 OpenCV camera frame: x right, y down, z forward. 3D quantities in metres,
 image quantities in pixels, times in seconds. The **wide lens is the reference
-frame** (DESIGN.md §2): a point ``X`` (wide frame) sits at ``X + baseline`` in
-the narrow lens's frame, ``baseline[2] == 0``, and the centre of rotation (COR)
-``cor`` is given in the wide frame.
+frame** (DESIGN.md §2): a point ``X`` (wide frame) sits at ``R X + baseline``
+in the narrow lens's frame, with ``R`` the lenses' relative rotation
+(``rotation``, a rotation vector; zero for parallel lenses, a real module's
+are off by up to about a degree) and ``baseline[2] == 0``; the centre of
+rotation (COR) ``cor`` is given in the wide frame.
 
 Pixel centres are at integer coordinates; the default principal point of a
 ``W x H`` image is ``((W - 1) / 2, (H - 1) / 2)``.
@@ -14,8 +16,9 @@ Pixel centres are at integer coordinates; the default principal point of a
 A rig is stored as TOML::
 
     # dualdeblur rig, wide lens = reference frame, metres / pixels / seconds
-    baseline = [0.015, 0.0, 0.0]   # narrow-lens frame = wide frame + baseline
+    baseline = [0.015, 0.0, 0.0]   # narrow-lens frame = R (wide frame) + baseline
     cor = [0.0, 0.08, -0.12]       # centre of rotation, wide frame
+    rotation_deg = [0.0, 0.3, 0.1] # optional: R as a rotation vector, degrees
 
     [narrow]
     width = 370
@@ -40,12 +43,14 @@ from pathlib import Path
 
 import numpy as np
 import tomli_w
+from scipy.spatial.transform import Rotation
 
 __all__ = [
     "FOCAL_RANGE_DIAGONALS",
     "FULL_FRAME_DIAGONAL_MM",
     "LENSES",
     "MAX_COR_M",
+    "MAX_ROTATION_DEG",
     "MAX_SIDE_PX",
     "Lens",
     "Rig",
@@ -273,17 +278,29 @@ class Rig:
     narrow, wide : Lens
         The two lenses. The wide lens is the reference frame.
     baseline : (3,) float, metres
-        ``l_b``: a point ``X`` in the wide frame is at ``X + baseline`` in the
-        narrow frame; ``baseline[2]`` must be 0 (both lenses see the same
+        ``l_b``: a point ``X`` in the wide frame is at ``R X + baseline`` in
+        the narrow frame; ``baseline[2]`` must be 0 (both lenses see the same
         depth, DESIGN.md §2).
     cor : (3,) float, metres
         ``l_c``: centre of rotation of the hand shake, wide frame.
+    rotation : (3,) float, radians
+        ``R`` of the lenses, a rotation vector: a point ``X`` of the wide frame
+        is at ``R X + baseline`` in the narrow frame. Zero (the default) for
+        parallel lenses; at most :data:`MAX_ROTATION_DEG`.
+
+    Notes
+    -----
+    A hand-shake rotation ``Q`` of the rigid rig, ``Q`` in the wide frame, is
+    ``R Q R^T`` in the narrow frame: its rotation vector is ``R`` applied to
+    that of ``Q`` (:meth:`lens_poses`), and the COR sits at ``R l_c + l_b``
+    there (:meth:`lens_cor`). MDFs are kept on wide-frame poses.
     """
 
     narrow: Lens
     wide: Lens
     baseline: np.ndarray = field(default_factory=lambda: np.array([0.015, 0.0, 0.0]))
     cor: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    rotation: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def __post_init__(self):
         for key in ("narrow", "wide"):
@@ -302,6 +319,14 @@ class Rig:
             )
         object.__setattr__(self, "baseline", b)
         object.__setattr__(self, "cor", _vec3("cor", self.cor))
+        r = _numbers("rotation", self.rotation, (3,), "three numbers [x, y, z] (radians)")
+        if math.degrees(float(np.linalg.norm(r))) > MAX_ROTATION_DEG:
+            raise RigError(
+                f"rotation {_show(np.round(np.degrees(r), 4))} degrees turns the narrow lens "
+                f"{math.degrees(float(np.linalg.norm(r))):.3g} degrees from the wide one; the "
+                f"lenses of a dual-lens module are parallel to within {MAX_ROTATION_DEG:g} degrees"
+            )
+        object.__setattr__(self, "rotation", r)
 
     def lens(self, which: str) -> Lens:
         """``"narrow"`` or ``"wide"``."""
@@ -311,7 +336,44 @@ class Rig:
 
     def lens_baseline(self, which: str) -> np.ndarray:
         """(3,) baseline of a lens relative to the reference: ``baseline`` or 0."""
+        self.lens(which)
         return self.baseline.copy() if which == "narrow" else np.zeros(3)
+
+    def lens_rotation(self, which: str) -> np.ndarray:
+        """(3, 3) rotation of a lens's frame relative to the reference: ``R`` or ``I``."""
+        self.lens(which)
+        if which == "wide" or not np.any(self.rotation):
+            return np.eye(3)
+        return Rotation.from_rotvec(self.rotation).as_matrix()
+
+    def lens_cor(self, which: str) -> np.ndarray:
+        """(3,) the COR in a lens's own frame, metres: ``R l_c + l_b`` or ``l_c``."""
+        return self.lens_rotation(which) @ self.cor + self.lens_baseline(which)
+
+    def lens_poses(self, which: str, poses) -> np.ndarray:
+        """Wide-frame shake poses as a lens sees them in its own frame.
+
+        Parameters
+        ----------
+        which : {"narrow", "wide"}
+        poses : (N, 3) array_like, radians
+            Rotation vectors in the wide (reference) frame.
+
+        Returns
+        -------
+        (N, 3) float64 ndarray, radians
+            ``R q`` for every rotation vector ``q`` (the rotation ``R Q R^T``);
+            ``poses`` unchanged for the wide lens or parallel lenses.
+        """
+        p = np.asarray(poses, dtype=np.float64)
+        if which == "wide" or not np.any(self.rotation):
+            self.lens(which)
+            return p
+        return p @ self.lens_rotation(which).T
+
+    def homography_wide_to_narrow(self) -> np.ndarray:
+        """(3, 3) ``K_n R K_w^-1``: wide pixel -> narrow pixel of a point at infinity."""
+        return self.narrow.K @ self.lens_rotation("narrow") @ np.linalg.inv(self.wide.K)
 
     @property
     def max_focal_px(self) -> float:
@@ -327,12 +389,11 @@ class Rig:
         return replace(self, cor=np.asarray(cor, dtype=np.float64))
 
     def to_dict(self) -> dict:
-        return {
-            "baseline": self.baseline.tolist(),
-            "cor": self.cor.tolist(),
-            "narrow": self.narrow.to_dict(),
-            "wide": self.wide.to_dict(),
-        }
+        d = {"baseline": self.baseline.tolist(), "cor": self.cor.tolist()}
+        if np.any(self.rotation):
+            d["rotation_deg"] = np.degrees(self.rotation).tolist()
+        d.update({"narrow": self.narrow.to_dict(), "wide": self.wide.to_dict()})
+        return d
 
     @classmethod
     def from_dict(cls, data: Mapping) -> Rig:
@@ -355,7 +416,7 @@ class Rig:
         missing = [k for k in ("narrow", "wide") if k not in data]
         if missing:
             raise RigError(f"rig has no [{missing[0]}] table")
-        unknown = set(data) - {"narrow", "wide", "baseline", "cor"}
+        unknown = set(data) - {"narrow", "wide", "baseline", "cor", "rotation_deg"}
         if unknown:
             raise RigError(f"unknown rig field {sorted(unknown)[0]!r}")
         lenses = {k: _lens_from_dict(k, data[k]) for k in ("narrow", "wide")}
@@ -364,6 +425,11 @@ class Rig:
             kwargs["baseline"] = data["baseline"]
         if "cor" in data:
             kwargs["cor"] = data["cor"]
+        if "rotation_deg" in data:
+            deg = _numbers(
+                "rotation_deg", data["rotation_deg"], (3,), "three numbers [x, y, z] (degrees)"
+            )
+            kwargs["rotation"] = np.radians(deg)
         rig = cls(**lenses, **kwargs)
         if float(np.linalg.norm(rig.cor)) > MAX_COR_M:
             raise RigError(
@@ -385,6 +451,9 @@ MAX_SIDE_PX = 32766
 FOCAL_RANGE_DIAGONALS = (0.05, 100.0)
 #: Farthest centre of rotation a rig file may give (metres from the wide lens).
 MAX_COR_M = 10.0
+#: Largest relative rotation of the two lenses a rig may have (degrees): a
+#: phone's module holds them parallel to about a degree.
+MAX_ROTATION_DEG = 5.0
 
 
 def _lens_from_dict(name: str, d) -> Lens:
@@ -472,7 +541,8 @@ def write_rig(rig: Rig, path: str | Path) -> Path:
     path = Path(path)
     text = (
         "# dualdeblur rig: wide lens = reference frame; metres, pixels, seconds.\n"
-        "# baseline: narrow-lens frame = wide frame + baseline; cor: centre of rotation.\n"
+        "# baseline: narrow-lens frame = R (wide frame) + baseline, R the rotation_deg\n"
+        "# rotation vector (absent: parallel lenses); cor: centre of rotation.\n"
         + tomli_w.dumps(rig.to_dict())
     )
     path.write_text(text)

@@ -25,7 +25,6 @@ import numpy as np
 from .blur import LensBlur
 from .camera import LENSES, Rig, read_rig
 from .colour import grey
-from .geometry import lens_cor
 from .io import read_image
 from .metrics import (
     bad_pixel_ratio,
@@ -145,7 +144,7 @@ def evaluate(result_dir, truth_dir, *, border: int = DEFAULT_BORDER) -> dict:
         if rig is not None:
             K = rig.lens(k).K
             # the true pose about the true COR, with the true depth (align_pose)
-            cor = lens_cor(meta["cor"], rig.lens_baseline(k))
+            cor = rig.with_cor(meta["cor"]).lens_cor(k)
             row["psnr_rotation_aligned"] = psnr_rotation_aligned(res[k], sharp, K, border=border)
             row["psnr_pose_aligned"] = psnr_pose_aligned(res[k], sharp, K, z, cor, border=border)
         blurred = capture / f"{k}.png"

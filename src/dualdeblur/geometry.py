@@ -215,8 +215,10 @@ def pixel_grid(height: int, width: int) -> np.ndarray:
     return np.stack([xx.ravel(), yy.ravel()], axis=1).astype(np.float64)
 
 
-def splat_depth(depth, K_source, K_view, view_shape, baseline=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """Forward-splat a depth map into another view of the same orientation (z-buffer).
+def splat_depth(
+    depth, K_source, K_view, view_shape, baseline=(0.0, 0.0, 0.0), *, rotation=None
+) -> np.ndarray:
+    """Forward-splat a depth map into another view (z-buffer).
 
     Parameters
     ----------
@@ -230,19 +232,23 @@ def splat_depth(depth, K_source, K_view, view_shape, baseline=(0.0, 0.0, 0.0)) -
     view_shape : (H, W) ints, pixels
         Size of that view, numpy order.
     baseline : (3,) array_like, metres
-        ``b``: a source-frame point ``X`` is at ``X + b`` in the view's frame;
-        ``b[2] == 0`` (the two optical centres lie in one plane).
+        ``b``: a source-frame point ``X`` is at ``R X + b`` in the view's frame.
+    rotation : (3,) array_like, radians, optional
+        ``R`` as a rotation vector; ``None`` or zero: the views are parallel,
+        and then ``b[2] == 0`` (the two optical centres lie in one plane).
 
     Returns
     -------
     (H, W) float64 ndarray, metres
-        The nearest depth that landed on each view pixel; ``inf`` where none
-        landed.
+        The nearest depth that landed on each view pixel (the view's own z);
+        ``inf`` where none landed.
 
     Notes
     -----
-    Eq. 4 with ``R = I``: source pixel ``x`` of depth ``Z`` lands at
-    ``x_v = K_view K_source^-1 x + K_view b / Z`` (first two coordinates).
+    Eq. 4 with the view's frame: source pixel ``x`` of depth ``Z`` is the
+    point ``X = Z K_source^-1 x``; it lands at ``x_v = pi(K_view (R X + b))``
+    with depth ``(R X + b)_z``. For parallel views (``R = I``) that is
+    ``x_v = K_view K_source^-1 x + K_view b / Z`` at depth ``Z``.
     Its depth is written to the 2x2 view pixels around ``x_v`` (floor and
     floor + 1 on each axis), and the nearest depth wins.
 
@@ -260,13 +266,28 @@ def splat_depth(depth, K_source, K_view, view_shape, baseline=(0.0, 0.0, 0.0)) -
         )
     hs, ws = dep.shape
     h, w = (int(n) for n in view_shape)
-    A = K_v @ np.linalg.inv(K_s)
     ys, xs = np.mgrid[0:hs, 0:ws].astype(np.float64)
-    u = A[0, 0] * xs + A[0, 1] * ys + A[0, 2] + K_v[0, 0] * b[0] / dep
-    v = A[1, 0] * xs + A[1, 1] * ys + A[1, 2] + K_v[1, 1] * b[1] / dep
+    if rotation is None or not np.any(rotation):
+        A = K_v @ np.linalg.inv(K_s)
+        u = A[0, 0] * xs + A[0, 1] * ys + A[0, 2] + K_v[0, 0] * b[0] / dep
+        v = A[1, 0] * xs + A[1, 1] * ys + A[1, 2] + K_v[1, 1] * b[1] / dep
+        zview = dep
+    else:
+        M = K_v @ rotation_matrices(rotation) @ np.linalg.inv(K_s)
+        kb = K_v @ b
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(np.isinf(dep), 0.0, 1.0 / dep)
+            # K_v (R X + b) / Z, X = Z K_s^-1 x: homogeneous M x + K_v b / Z
+            hx = M[0, 0] * xs + M[0, 1] * ys + M[0, 2] + kb[0] * inv
+            hy = M[1, 0] * xs + M[1, 1] * ys + M[1, 2] + kb[1] * inv
+            hz = M[2, 0] * xs + M[2, 1] * ys + M[2, 2] + kb[2] * inv
+            u, v = hx / hz, hy / hz
+            zview = np.where(np.isinf(dep), np.inf, dep * hz)
+        bad = ~(np.isfinite(u) & np.isfinite(v)) | (hz <= 0)
+        u, v = np.where(bad, -1e9, u), np.where(bad, -1e9, v)
     zbuf = np.full(h * w, np.inf)
     u0, v0 = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
-    zflat = dep.ravel()
+    zflat = zview.ravel()
     for du in (0, 1):
         for dv in (0, 1):
             uu, vv = (u0 + du).ravel(), (v0 + dv).ravel()

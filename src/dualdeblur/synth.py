@@ -39,7 +39,7 @@ import numpy as np
 from ._version import __version__
 from .blur import LensBlur
 from .camera import LENSES, Lens, Rig, read_rig, write_rig
-from .geometry import splat_depth
+from .geometry import rotation_matrices, splat_depth
 from .io import output_folder, read_image, write_image
 from .metrics import psnr
 from .poses import pose_grid
@@ -95,6 +95,7 @@ def make_rig(
     cor=DEFAULT_COR,
     exposure_narrow=DEFAULT_EXPOSURE,
     exposure_wide=DEFAULT_EXPOSURE,
+    rotation=None,
 ) -> Rig:
     """A rig of one of Table S1's configurations.
 
@@ -105,6 +106,9 @@ def make_rig(
         Image size of both lenses (phones' lenses have equal pixel counts).
     baseline, cor : (3,) metres
     exposure_narrow, exposure_wide : (start, end) seconds
+    rotation : (3,) radians, optional
+        The lenses' relative rotation (:attr:`dualdeblur.camera.Rig.rotation`);
+        default parallel lenses.
     """
     if config not in CONFIGS:
         raise ValueError(f"config must be one of {', '.join(CONFIGS)}, got {config!r}")
@@ -112,7 +116,14 @@ def make_rig(
     w, h = size
     narrow = Lens.from_mm35(w, h, fn, exposure=tuple(exposure_narrow), name="narrow")
     wide = Lens.from_mm35(w, h, fw, exposure=tuple(exposure_wide), name="wide")
-    return Rig(narrow, wide, baseline=np.asarray(baseline, float), cor=np.asarray(cor, float))
+    rot = np.zeros(3) if rotation is None else np.asarray(rotation, float)
+    return Rig(
+        narrow,
+        wide,
+        baseline=np.asarray(baseline, float),
+        cor=np.asarray(cor, float),
+        rotation=rot,
+    )
 
 
 def unconstrained_setup(rng, exposure_time: float = DEFAULT_EXPOSURE[1]):
@@ -175,7 +186,7 @@ def fill_rows_background(z: np.ndarray) -> np.ndarray:
     return out
 
 
-def render_view(image, depth, K_source, lens: Lens, baseline=(0.0, 0.0, 0.0)):
+def render_view(image, depth, K_source, lens: Lens, baseline=(0.0, 0.0, 0.0), *, rotation=None):
     """Render the sharp view of a lens from a source image and depth.
 
     Parameters
@@ -189,14 +200,25 @@ def render_view(image, depth, K_source, lens: Lens, baseline=(0.0, 0.0, 0.0)):
     lens : Lens
         The view to render.
     baseline : (3,) metres
-        ``l_b`` of the view: a source point ``X`` is at ``X + baseline``.
+        ``l_b`` of the view: a source point ``X`` is at ``R X + baseline``.
+    rotation : (3,) radians, optional
+        ``R`` of the view as a rotation vector (:attr:`dualdeblur.camera.Rig.rotation`);
+        ``None``: parallel to the source.
 
     Returns
     -------
     view : (H, W[, 3]) float32
-    view_depth : (H, W) float32, metres
+    view_depth : (H, W) float32, metres (the view's own z)
     disoccluded : (H, W) bool
         Pixels the source does not see (inpainted) or that fall outside it.
+
+    Notes
+    -----
+    The view's depth is the source depth splatted forward
+    (:func:`dualdeblur.geometry.splat_depth`, disocclusions filled with the
+    background); each view pixel ``y`` of depth ``Z`` then reads the source
+    at ``pi(K_s R^T K_v^-1 (y - K_v b / Z))`` (bilinear), the point
+    ``R^T (Z K_v^-1 y - b)``.
     """
     img = np.asarray(image, np.float32)
     dep = np.asarray(depth, np.float32)
@@ -227,22 +249,30 @@ def render_view(image, depth, K_source, lens: Lens, baseline=(0.0, 0.0, 0.0)):
     hs, ws = dep.shape
     h, w = lens.shape
     K_v = lens.K
-    A = K_v @ np.linalg.inv(K_s)  # source pixel -> view pixel at infinity
+    rotated = rotation is not None and np.any(rotation)
+    R = rotation_matrices(rotation) if rotated else np.eye(3)
     # 1) forward-splat depth with a z-buffer, fill disocclusions with background
-    zv = fill_rows_background(splat_depth(dep, K_s, K_v, (h, w), b))
-    # 2) backward-warp colour with the view depth
-    Ainv = np.linalg.inv(A)
+    zv = fill_rows_background(
+        splat_depth(dep, K_s, K_v, (h, w), b, rotation=rotation if rotated else None)
+    )
+    # 2) backward-warp colour with the view depth: view pixel -> source pixel
+    Hinv = K_s @ R.T @ np.linalg.inv(K_v)
     yv, xv = np.mgrid[0:h, 0:w].astype(np.float64)
     xq = xv - K_v[0, 0] * b[0] / zv
     yq = yv - K_v[1, 1] * b[1] / zv
-    mx = (Ainv[0, 0] * xq + Ainv[0, 1] * yq + Ainv[0, 2]).astype(np.float32)
-    my = (Ainv[1, 0] * xq + Ainv[1, 1] * yq + Ainv[1, 2]).astype(np.float32)
+    hz = Hinv[2, 0] * xq + Hinv[2, 1] * yq + Hinv[2, 2]
+    mx = ((Hinv[0, 0] * xq + Hinv[0, 1] * yq + Hinv[0, 2]) / hz).astype(np.float32)
+    my = ((Hinv[1, 0] * xq + Hinv[1, 1] * yq + Hinv[1, 2]) / hz).astype(np.float32)
     view = cv2.remap(img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     view = view.reshape((h, w) + img.shape[2:])
+    if rotated:  # the source frame's z of the point seen, for the visibility test
+        zv_src = zv * hz
+    else:
+        zv_src = zv
     # 3) visibility: the source point must not be nearer than the view's depth
     zsrc = cv2.remap(dep, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE)
     outside = (mx < -0.5) | (mx > ws - 0.5) | (my < -0.5) | (my > hs - 0.5)
-    hidden = zsrc < zv * (1.0 - 0.02)
+    hidden = zsrc < zv_src * (1.0 - 0.02)
     disocc = hidden | outside
     if hidden.any():
         mask = hidden.astype(np.uint8)
@@ -301,6 +331,7 @@ def simulate(
     protocol: str = "standard",
     size: tuple[int, int] | None = None,
     valid=None,
+    rotation=None,
 ) -> Capture:
     """Simulate a blurred dual-lens capture from a sharp image and its depth.
 
@@ -333,6 +364,9 @@ def simulate(
         (the largest size at which the 52 mm view does not upsample).
     valid : (Hs, Ws) bool, optional
         Where the source depth was measured (kept in the truth masks).
+    rotation : (3,) radians, optional
+        The lenses' relative rotation (a narrow-frame point is ``R X + baseline``);
+        default parallel lenses.
 
     Returns
     -------
@@ -387,12 +421,20 @@ def simulate(
         cor=cor,
         exposure_narrow=exposure_narrow,
         exposure_wide=exposure_wide,
+        rotation=rotation,
     )
     K_src = Lens.from_mm35(ws, hs, SOURCE_FOCAL_MM35, name="source").K
 
     views, depths, masks = {}, {}, {}
     for which in LENSES:
-        v, z, occ = render_view(img, dep, K_src, rig.lens(which), rig.lens_baseline(which))
+        v, z, occ = render_view(
+            img,
+            dep,
+            K_src,
+            rig.lens(which),
+            rig.lens_baseline(which),
+            rotation=rig.rotation if which == "narrow" else None,
+        )
         views[which], depths[which], masks[f"disoccluded_{which}"] = v, z, occ
 
     # camera shake: one trajectory on the common clock, each lens its window

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..blur import LensBlur
 from ..camera import LENSES
-from ..geometry import lens_cor, map_pixels
+from ..geometry import map_pixels
 from ..io import output_folder
 from ..metrics import psnr
 from ..report import finish_figure, pyplot
@@ -79,7 +79,7 @@ def psf_depth(
         for k in LENSES:
             lens = rig.lens(k)
             poses, w = traj.poses_in(lens.exposure)
-            c = lens_cor(rig.cor, rig.lens_baseline(k))
+            poses, c = rig.lens_poses(k, poses), rig.lens_cor(k)
             points = [
                 ("centre", (lens.width // 2, lens.height // 2)),
                 ("corner", (lens.width // 4, lens.height // 4)),

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..camera import LENSES
-from ..geometry import homography, lens_cor, map_pixels
+from ..geometry import homography, map_pixels
 from ..io import output_folder
 from ..report import finish_figure, pyplot
 from ..synth import DEFAULT_COR, make_rig
@@ -130,7 +130,7 @@ def homography_error(
     with output_folder(out_dir) as tmp:
         for k in LENSES:
             lens = rig.lens(k)
-            K, c = lens.K, lens_cor(rig.cor, rig.lens_baseline(k))
+            K, c = lens.K, rig.lens_cor(k)
             n = 5 if quick else 9
             xs = np.linspace(0, lens.width - 1, n + 2)[1:-1]
             ys = np.linspace(0, lens.height - 1, n + 2)[1:-1]

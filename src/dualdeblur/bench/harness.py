@@ -55,7 +55,6 @@ import numpy as np
 from ..baselines import l0_blind_deblur
 from ..blur import LensBlur
 from ..camera import LENSES
-from ..geometry import lens_cor
 from ..metrics import (
     bad_pixel_ratio,
     depth_psnr,
@@ -480,7 +479,7 @@ def pose_aligned_psnr(capture: Capture, which: str, image, *, border: int = BORD
     float
     """
     t = _truth(capture)
-    cor = lens_cor(t.cor, capture.rig.lens_baseline(which))
+    cor = capture.rig.with_cor(t.cor).lens_cor(which)
     K = capture.rig.lens(which).K
     z = getattr(t, f"depth_{which}")
     return psnr_pose_aligned(image, getattr(t, which), K, z, cor, border=border)

@@ -13,13 +13,14 @@ longer side; the flow then only bounds its search range (docs/depth.md).
 Conventions
 -----------
 The wide lens is the reference frame (DESIGN.md §2): a point ``X`` of the wide
-frame is at ``X + l_b`` in the narrow frame, ``l_b = rig.baseline``,
-``l_b[2] == 0``. A narrow pixel ``y`` (``(x, y)`` = (column, row)) of depth
-``Z`` then sees the point whose wide pixel is::
+frame is at ``R X + l_b`` in the narrow frame, ``l_b = rig.baseline``,
+``l_b[2] == 0``, ``R`` the lenses' relative rotation (``rig.rotation``, often
+the identity). A narrow pixel ``y`` (``(x, y)`` = (column, row)) of depth
+``Z`` (narrow frame) then sees the point whose wide pixel is::
 
-    x_w = K_w K_n^-1 (y - d(y)),      d(y) = f_n l_b[:2] / Z(y)   (pixels),
+    x_w = pi(K_w R^T K_n^-1 (y - d(y))),   d(y) = f_n l_b[:2] / Z(y)   (pixels),
 
-so with ``L_w->n(y) := L_w(K_w K_n^-1 y)`` (:func:`warp_wide_to_narrow`)::
+so with ``L_w->n(y) := L_w(pi(K_w R^T K_n^-1 y))`` (:func:`warp_wide_to_narrow`)::
 
     L_n(y) = L_w->n(y - d(y)).
 
@@ -64,6 +65,7 @@ __all__ = [
     "estimate_depth",
     "flow_dis",
     "flow_tvl1",
+    "narrow_to_wide_homography",
     "warp_wide_to_narrow",
     "wide_from_narrow_depth",
 ]
@@ -205,6 +207,18 @@ def _check_image(image, rig: Rig, which: str) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------- warps
+def narrow_to_wide_homography(rig: Rig) -> np.ndarray:
+    """Narrow pixel -> wide pixel of a point at infinity.
+
+    Returns
+    -------
+    (2, 3) float64 affine ``K_w K_n^-1`` for parallel lenses, else the (3, 3)
+    homography ``K_w R^T K_n^-1`` (``R`` = ``rig.rotation``).
+    """
+    H = rig.wide.K @ rig.lens_rotation("narrow").T @ np.linalg.inv(rig.narrow.K)
+    return H[:2] if not np.any(rig.rotation) else H / H[2, 2]
+
+
 def warp_wide_to_narrow(wide, rig: Rig) -> np.ndarray:
     """Resample the wide image onto the narrow pixel grid (``L_w->n``).
 
@@ -223,8 +237,11 @@ def warp_wide_to_narrow(wide, rig: Rig) -> np.ndarray:
 
     Notes
     -----
-    ``K_w K_n^-1`` is affine (square pixels, no skew), so this is one
-    ``cv2.warpAffine`` (bilinear, replicated borders). Where the wide image is
+    With parallel lenses ``K_w K_n^-1`` is affine (square pixels, no skew),
+    so this is one ``cv2.warpAffine`` (bilinear, replicated borders); with a
+    relative rotation ``R`` (``rig.rotation``) the map is the homography
+    ``K_w R^T K_n^-1`` (``cv2.warpPerspective``), and the two views then
+    differ by the disparity along the baseline alone. Where the wide image is
     shrunk (``f_w > f_n``) it is first low-passed with a Gaussian of
     ``sigma = 0.5 sqrt(s^2 - 1)`` wide pixels, ``s = f_w / f_n``, against
     aliasing.
@@ -235,13 +252,14 @@ def warp_wide_to_narrow(wide, rig: Rig) -> np.ndarray:
             f"wide image is {img.shape[1]}x{img.shape[0]} pixels but rig.wide is "
             f"{rig.wide.width}x{rig.wide.height} (width x height)"
         )
-    H = rig.wide.K @ np.linalg.inv(rig.narrow.K)  # narrow pixel -> wide pixel
+    H = narrow_to_wide_homography(rig)
     s = rig.wide.focal_px / rig.narrow.focal_px
     if s > 1.01:
         img = cv2.GaussianBlur(img, (0, 0), 0.5 * math.sqrt(s * s - 1.0))
-    out = cv2.warpAffine(
+    warp = cv2.warpAffine if H.shape == (2, 3) else cv2.warpPerspective
+    out = warp(
         np.ascontiguousarray(img),
-        H[:2].astype(np.float64),
+        H.astype(np.float64),
         (rig.narrow.width, rig.narrow.height),
         flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
         borderMode=cv2.BORDER_REPLICATE,
@@ -560,10 +578,10 @@ def wide_from_narrow_depth(
 
     Notes
     -----
-    1. Splat: a narrow-frame point ``Y`` is at ``Y - l_b`` in the wide frame,
-       so :func:`dualdeblur.geometry.splat_depth` with ``K_source = K_n``,
-       ``K_view = K_w``, ``view_shape = rig.wide.shape`` and ``baseline = -l_b``
-       (z-buffer, nearest wins).
+    1. Splat: a narrow-frame point ``Y`` is at ``R^T (Y - l_b)`` in the wide
+       frame, so :func:`dualdeblur.geometry.splat_depth` with
+       ``K_source = K_n``, ``K_view = K_w``, ``view_shape = rig.wide.shape``,
+       ``rotation = R^T`` and ``baseline = -R^T l_b`` (z-buffer, nearest wins).
     2. Field of view: along the baseline's dominant image axis (rows for a
        mostly horizontal baseline, columns otherwise), the span between the
        first and last splatted pixel. Holes inside it are disocclusions (the
@@ -592,8 +610,14 @@ def wide_from_narrow_depth(
         raise ValueError("depth_narrow has no finite value to map into the wide view")
     dn = np.where(known, np.clip(dn, near, far), np.inf)  # inf: splats nothing
 
+    R = rig.lens_rotation("narrow")  # wide frame X = R^T (Y - l_b)
     z = splat_depth(
-        dn, rig.narrow.K, rig.wide.K, rig.wide.shape, -np.asarray(rig.baseline, np.float64)
+        dn,
+        rig.narrow.K,
+        rig.wide.K,
+        rig.wide.shape,
+        -R.T @ np.asarray(rig.baseline, np.float64),
+        rotation=-rig.rotation,
     )
     hit = np.isfinite(z)
     if not hit.any():

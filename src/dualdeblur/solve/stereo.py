@@ -458,18 +458,20 @@ def match_sgbm(narrow, wide, rig: Rig, d_range: tuple[float, float]) -> StereoMa
         guide = cv2.warpAffine(
             n_img, A_pad, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
         )
-    H = rig.wide.K @ np.linalg.inv(rig.narrow.K)  # narrow pixel -> wide pixel
-    to_wide = _compose(H[:2], _affine_inverse(A_pad))  # padded canvas -> wide pixel
+    # padded canvas -> narrow pixel -> wide pixel (a homography when the lenses are not parallel)
+    H = rig.wide.K @ rig.lens_rotation("narrow").T @ np.linalg.inv(rig.narrow.K)
+    to_wide = H @ np.vstack([_affine_inverse(A_pad), [0.0, 0.0, 1.0]])
+    to_wide /= to_wide[2, 2]
     w_src = w_img
     if s > 1.01:
         w_src = cv2.GaussianBlur(w_img, (0, 0), 0.5 * math.sqrt(s * s - 1.0))
-    right = cv2.warpAffine(
-        w_src,
-        to_wide,
-        size,
-        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-        borderMode=cv2.BORDER_REPLICATE,
+    warp_args = dict(
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE
     )
+    if np.any(rig.rotation):
+        right = cv2.warpPerspective(w_src, to_wide, size, **warp_args)
+    else:
+        right = cv2.warpAffine(w_src, to_wide[:2], size, **warp_args)
     # canvas pixels that the narrow grid and the wide image really cover
     qy, qx = np.mgrid[0:ch, 0 : cw + pad].astype(np.float64)
     p = _affine_inverse(A_pad)
@@ -477,8 +479,9 @@ def match_sgbm(narrow, wide, rig: Rig, d_range: tuple[float, float]) -> StereoMa
     py = p[1, 0] * qx + p[1, 1] * qy + p[1, 2]
     hn, wn = rig.narrow.shape
     in_narrow = (px > -0.5) & (px < wn - 0.5) & (py > -0.5) & (py < hn - 0.5)
-    wx = to_wide[0, 0] * qx + to_wide[0, 1] * qy + to_wide[0, 2]
-    wy = to_wide[1, 0] * qx + to_wide[1, 1] * qy + to_wide[1, 2]
+    wz = to_wide[2, 0] * qx + to_wide[2, 1] * qy + to_wide[2, 2]
+    wx = (to_wide[0, 0] * qx + to_wide[0, 1] * qy + to_wide[0, 2]) / wz
+    wy = (to_wide[1, 0] * qx + to_wide[1, 1] * qy + to_wide[1, 2]) / wz
     hw, ww = rig.wide.shape
     in_wide = (wx > -0.5) & (wx < ww - 0.5) & (wy > -0.5) & (wy < hw - 0.5)
 
