@@ -237,6 +237,11 @@ DEBLUR_OPTIONS = {
     "--max-blind-pixels",
     "--cor",
     "--seed",
+    "--baseline",
+    "--focal-mm35",
+    "--exposure",
+    "--tele-start",
+    "--quality",
     "-q",
 }
 
@@ -247,12 +252,12 @@ def test_deblur_help_is_short_and_lists_exactly_the_adopted_options(monkeypatch,
         main(["deblur", "--help"])
     assert exc.value.code == 0
     text = capsys.readouterr().out
-    assert len(text.splitlines()) <= 45
-    listed = set(re.findall(r"^  (-{1,2}[a-z][a-z-]*)", text, flags=re.M))
+    assert len(text.splitlines()) <= 75
+    listed = set(re.findall(r"^  (-{1,2}[a-z][a-z0-9-]*)", text, flags=re.M))
     assert listed == DEBLUR_OPTIONS, listed ^ DEBLUR_OPTIONS
     p = _subparser("deblur")
     assert {a.option_strings[0] for a in p._actions if a.option_strings} == DEBLUR_OPTIONS
-    assert [a.metavar for a in p._actions if not a.option_strings] == ["CAPTURE_DIR"]
+    assert [a.metavar for a in p._actions if not a.option_strings] == ["INPUT"]
     seed = r"--seed N\s+seed of the MDF step's pixel subsampling; the same\s+seed gives the same"
     assert re.search(seed + r" result \(default: 0\)", text)
 
@@ -464,10 +469,13 @@ def test_deblur_warns_when_the_views_are_misregistered(capture, tmp_path, capsys
 @pytest.mark.parametrize(
     "argv, match",
     [
-        (["deblur", "-o", "{tmp}/o"], r"no capture: give CAPTURE_DIR, or --narrow, --wide, --rig"),
+        (
+            ["deblur", "-o", "{tmp}/o"],
+            r"no capture: give CAPTURE_DIR, TELE MAIN, or --narrow, --wide, --rig",
+        ),
         (
             ["deblur", "--narrow", "{tmp}/img.png", "-o", "{tmp}/o"],
-            r"no capture: give CAPTURE_DIR, or --wide, --rig$",
+            r"no capture: give CAPTURE_DIR, TELE MAIN, or --wide, --rig$",
         ),
         (["deblur", "{tmp}/nowhere", "-o", "{tmp}/o"], r"nowhere: no such capture folder"),
         (

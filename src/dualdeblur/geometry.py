@@ -57,7 +57,7 @@ def rotation_matrices(poses) -> np.ndarray:
     p = np.asarray(poses, dtype=np.float64)
     if p.shape[-1:] != (3,) or p.ndim not in (1, 2):
         raise ValueError(f"poses must be (N, 3) rotation vectors, got shape {p.shape}")
-    return Rotation.from_rotvec(p).as_matrix()
+    return Rotation.from_rotvec(np.array(p)).as_matrix()  # a copy: scipy refuses read-only
 
 
 def lens_cor(cor, baseline=None) -> np.ndarray:

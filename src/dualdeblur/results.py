@@ -37,6 +37,7 @@ import numpy as np
 from ._version import __version__
 from .camera import LENSES, Rig, RigError, read_rig
 from .io import image_bit_depth, output_folder, prepare_output, read_image, write_image
+from .photo import write_photo
 from .pipeline import Result, Settings, deblur, settings_dict
 from .pipeline.checks import (  # re-exported: the limits of a result's settings
     MAX_BLUR_SHARE,
@@ -194,7 +195,16 @@ def deblur_pair(
 
 
 def write_result(
-    result: Result, path, *, blurred=None, bit_depth: int = 8, meta=None, rig: Rig | None = None
+    result: Result,
+    path,
+    *,
+    blurred=None,
+    bit_depth: int = 8,
+    meta=None,
+    rig: Rig | None = None,
+    photos=None,
+    quality: int | None = None,
+    extra_files=None,
 ) -> Path:
     """Write a result folder (never overwrites; whole or not at all).
 
@@ -207,11 +217,24 @@ def write_result(
     meta : dict, optional, extra entries for ``result.json`` (inputs, …)
     rig : Rig, optional
         The pair's rig: with it, also the narrow disparity ``disparity_narrow.npy``.
+    photos : {"narrow", "wide": (file name, (H, W, 3) image, PhotoInfo)}, optional
+        Write these images as photos (:func:`dualdeblur.photo.write_photo`:
+        the format of the name's suffix, the photo's bit depth and EXIF) in
+        place of ``narrow.png`` and ``wide.png`` (the phone workflow).
+    quality : int, optional
+        JPEG quality of ``photos`` (default :data:`dualdeblur.photo.JPEG_QUALITY`).
+    extra_files : {name: text}, optional
+        Text files written beside the results (the phone workflow's ``rig.toml``).
     """
     path = Path(path)
     with output_folder(path) as tmp:
         for k in LENSES:
-            write_image(tmp / f"{k}.png", getattr(result, k), bit_depth=bit_depth)
+            if photos is None:
+                write_image(tmp / f"{k}.png", getattr(result, k), bit_depth=bit_depth)
+            else:
+                name, image, info = photos[k]
+                kw = {} if quality is None else {"quality": quality}
+                write_photo(tmp / name, image, like=info, **kw)
             z = getattr(result, f"depth_{k}").astype(np.float32)
             np.save(tmp / f"depth_{k}.npy", z)
             write_image(tmp / f"depth_{k}_mm.png", depth_mm_image(z), bit_depth=16)
@@ -240,6 +263,8 @@ def write_result(
         }
         if meta:
             doc.update(meta)
+        for name, text in (extra_files or {}).items():
+            (tmp / name).write_text(text)
         (tmp / "result.json").write_text(json.dumps(doc, indent=2, default=_json) + "\n")
         if blurred is not None:
             plot_result(blurred, result, tmp / "report.png")

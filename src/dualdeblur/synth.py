@@ -332,6 +332,7 @@ def simulate(
     size: tuple[int, int] | None = None,
     valid=None,
     rotation=None,
+    rig: Rig | None = None,
 ) -> Capture:
     """Simulate a blurred dual-lens capture from a sharp image and its depth.
 
@@ -367,6 +368,14 @@ def simulate(
     rotation : (3,) radians, optional
         The lenses' relative rotation (a narrow-frame point is ``R X + baseline``);
         default parallel lenses.
+    rig : Rig, optional
+        The rig to simulate, used as it is (its lenses may have different image
+        sizes, its windows, COR, baseline and rotation are the capture's). Then
+        ``config`` and ``baseline`` must keep their defaults and ``size``,
+        ``exposure_narrow``, ``exposure_wide``, ``cor`` and ``rotation`` must not
+        be given, and the unconstrained protocol is refused (``ValueError``).
+        Default: a rig of ``config`` built from those arguments
+        (:func:`make_rig`).
 
     Returns
     -------
@@ -391,9 +400,35 @@ def simulate(
         raise ValueError(f"blur_px must be >= 0 pixels, got {blur_px!r}")
     if not (np.isfinite(noise) and noise >= 0):
         raise ValueError(f"noise must be >= 0 grey levels, got {noise!r}")
+    if rig is not None:
+        if not isinstance(rig, Rig):
+            raise ValueError(f"rig must be a dualdeblur.camera.Rig, got {type(rig).__name__}")
+        given = [
+            name
+            for name, value, default in (
+                ("config", config, "narrow-wide"),
+                ("size", size, None),
+                ("exposure_narrow", exposure_narrow, None),
+                ("exposure_wide", exposure_wide, None),
+                ("cor", cor, None),
+                ("baseline", baseline, DEFAULT_BASELINE),
+                ("rotation", rotation, None),
+            )
+            if not (value is default or (isinstance(value, str) and value == default))
+        ]
+        if given:
+            raise ValueError(
+                f"simulate: a rig is given, so {', '.join(given)} must not be (the rig "
+                "holds the lenses, windows, COR, baseline and rotation)"
+            )
+        if protocol == "unconstrained":
+            raise ValueError(
+                "simulate: the unconstrained protocol draws exposures and COR itself; "
+                "it cannot be used with a given rig"
+            )
     rng = np.random.default_rng(rng)
     info = {
-        "config": config,
+        "config": config if rig is None else "rig",
         "protocol": protocol,
         "blur_px": float(blur_px),
         "noise_sigma_255": float(noise),
@@ -412,17 +447,18 @@ def simulate(
     cor = DEFAULT_COR if cor is None else cor
 
     hs, ws = dep.shape
-    if size is None:
-        size = (ws // 2, hs // 2)
-    rig = make_rig(
-        config,
-        size,
-        baseline=baseline,
-        cor=cor,
-        exposure_narrow=exposure_narrow,
-        exposure_wide=exposure_wide,
-        rotation=rotation,
-    )
+    if rig is None:
+        if size is None:
+            size = (ws // 2, hs // 2)
+        rig = make_rig(
+            config,
+            size,
+            baseline=baseline,
+            cor=cor,
+            exposure_narrow=exposure_narrow,
+            exposure_wide=exposure_wide,
+            rotation=rotation,
+        )
     K_src = Lens.from_mm35(ws, hs, SOURCE_FOCAL_MM35, name="source").K
 
     views, depths, masks = {}, {}, {}

@@ -39,7 +39,7 @@ try:
 
     from .._version import __version__
     from ..allocator import tune_allocator
-    from . import batch, deblur, demo, evaluate, psf, synth
+    from . import batch, deblur, demo, evaluate, psf, rig, synth
     from ._common import (
         EXIT_BROKEN_PIPE,
         EXIT_USAGE,
@@ -67,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"dualdeblur {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for module in (synth, psf, deblur, batch, evaluate, demo):
+    for module in (synth, psf, rig, deblur, batch, evaluate, demo):
         module.add_parser(sub)
     add_bench_parser(sub)
     return parser

@@ -1,0 +1,749 @@
+"""Simulated phone photos: a tele and a main JPEG as a dual-camera phone takes them.
+
+From one sharp sRGB image and its depth (the *source*, see
+:mod:`dualdeblur.synth`), :func:`simulate_phone` renders what a phone's two
+lenses record when one hand shake blurs them: each photo at its own size and
+focal length, blurred in linear light, with noise, clipped highlights, a small
+misalignment of the lenses, sRGB-encoded; :func:`write_phone_capture` writes
+them as JPEGs with the EXIF a phone writes (make, model, focal lengths,
+exposure time, capture time to the millisecond) and the truth beside them.
+This is the input of the "your own photos" workflow, with its answer.
+
+Conventions
+-----------
+* The **main** lens is the rig's wide lens, the reference frame; the **tele**
+  is its narrow lens (:mod:`dualdeblur.camera`). OpenCV camera frames: x right,
+  y down, z forward; metres, pixels, seconds, radians (degrees where a name
+  ends in ``_deg``).
+* Baseline: the tele's optical centre is at ``p = (baseline_m, 0, 0)`` in the
+  main's frame, to the **right** of the main lens in the upright photo. The
+  tele is turned by ``R`` (:attr:`Rig.rotation`) from the main, so a main-frame
+  point ``X`` is at ``R (X - p)`` in the tele frame: the rig's baseline is
+  ``-R p`` (with its z component, below 0.1 mm for a degree, set to 0, as a
+  :class:`~dualdeblur.camera.Rig` needs). A tele to the right sees a point at
+  depth ``Z`` shifted by ``f_n * baseline[0] / Z`` pixels: to the left.
+* Exposure windows on one clock: the main's is ``[0, main_exposure_s]``, the
+  tele's ``[start_offset_s, start_offset_s + tele_exposure_s]``.
+* Colour: the source is sRGB-encoded. It is decoded to linear light
+  (:func:`dualdeblur.colour.srgb_to_linear`) and multiplied by a gain that puts
+  ``highlight_share`` of the sharp main view's pixels (any channel) at the
+  white level 1.0; both views are blurred in linear light, the noise is added
+  there, the values are clipped to ``[0, 1]`` (where the blurred value reached
+  1 is saturated) and sRGB-encoded (:func:`dualdeblur.colour.linear_to_srgb`).
+  The truth's sharp views have the same gain and clipping, encoded.
+* Capture time: the main starts at :data:`CAPTURE_TIME`, the tele
+  ``start_offset_s`` later; EXIF DateTimeOriginal + SubSecTimeOriginal give
+  each start to the millisecond.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field, replace
+from datetime import datetime, timedelta
+from pathlib import Path
+
+import cv2
+import numpy as np
+from PIL import Image
+from scipy.spatial.transform import Rotation
+
+from ._version import __version__
+from .camera import Lens, Rig, read_rig, write_rig
+from .colour import DTYPE, linear_to_srgb, srgb_to_linear
+from .io import atomic_file, output_folder, read_image, write_image
+from .metrics import psnr
+from .photo import exif_block, read_photo
+from .synth import DEFAULT_COR, DEFAULT_NOISE, SOURCE_FOCAL_MM35, Truth, simulate
+from .trajectory import Trajectory
+
+__all__ = [
+    "CAPTURE_TIME",
+    "FULL_SCALE_BLUR_PX",
+    "PHONES",
+    "PHONE_JPEG_QUALITY",
+    "ROTATION_DRAW_DEG",
+    "Phone",
+    "PhoneCapture",
+    "capture_times",
+    "generic_phone",
+    "phone_rig",
+    "read_phone_capture",
+    "simulate_phone",
+    "write_phone_capture",
+]
+
+#: JPEG quality of the simulated photos (Pillow's 1..100 scale, 4:4:4 chroma).
+PHONE_JPEG_QUALITY = 90
+#: Default largest blur on the tele photo at the phone's full size (pixels); at
+#: ``scale`` it is ``scale`` times this.
+FULL_SCALE_BLUR_PX = 60.0
+#: Half-width of the default draw of each axis of the lenses' rotation (degrees).
+ROTATION_DRAW_DEG = 0.5
+#: When the main lens starts its exposure (EXIF DateTimeOriginal, local time).
+CAPTURE_TIME = "2026:01:01 12:00:00"
+#: Smallest side of a simulated photo (pixels): what :func:`dualdeblur.photo.read_photo` reads.
+_MIN_SIDE_PX = 16
+_EXIF_TIME_FORMAT = "%Y:%m:%d %H:%M:%S"
+_PHOTOS = {"tele": "narrow", "main": "wide"}  # photo -> lens of the rig
+
+
+def _positive(name: str, value, *, allow_zero: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise ValueError(f"{name} must be finite and {'>=' if allow_zero else '>'} 0, got {v!r}")
+    return v
+
+
+def _size(name: str, value) -> tuple[int, int]:
+    try:
+        w, h = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be (width, height) pixels, got {value!r}") from None
+    for v in (w, h):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v <= 0:
+            raise ValueError(f"{name} must be two positive integers (pixels), got {value!r}")
+    return int(w), int(h)
+
+
+@dataclass(frozen=True)
+class Phone:
+    """A phone's dual camera: a tele and a main lens side by side.
+
+    Attributes
+    ----------
+    name : str
+        Short name (the key of :data:`PHONES`).
+    make, model : str
+        EXIF Make and Model of its photos.
+    tele_mm35, main_mm35 : float, mm
+        35 mm-equivalent focal lengths (the tele's >= the main's).
+    tele_focal_mm, main_focal_mm : float, mm
+        Real focal lengths (EXIF FocalLength).
+    tele_size, main_size : (width, height), pixels
+        Full size of the photos (upright, landscape).
+    baseline_m : float, metres
+        Distance of the lenses' optical centres, the tele to the **right** of the
+        main in the upright photo (negative: to the left); below 1 m.
+    tele_exposure_s, main_exposure_s : float, seconds
+        Exposure times.
+    """
+
+    name: str
+    make: str
+    model: str
+    tele_mm35: float
+    main_mm35: float
+    tele_focal_mm: float
+    main_focal_mm: float
+    tele_size: tuple[int, int]
+    main_size: tuple[int, int]
+    baseline_m: float
+    tele_exposure_s: float
+    main_exposure_s: float
+
+    def __post_init__(self):
+        for key in ("name", "make", "model"):
+            v = getattr(self, key)
+            if not isinstance(v, str) or not v.strip() or not v.isascii():
+                raise ValueError(f"Phone.{key} must be a non-empty ASCII string, got {v!r}")
+        for key in (
+            "tele_mm35",
+            "main_mm35",
+            "tele_focal_mm",
+            "main_focal_mm",
+            "tele_exposure_s",
+            "main_exposure_s",
+        ):
+            object.__setattr__(self, key, _positive(f"Phone.{key}", getattr(self, key)))
+        for key in ("tele_size", "main_size"):
+            object.__setattr__(self, key, _size(f"Phone.{key}", getattr(self, key)))
+        if self.tele_mm35 < self.main_mm35:
+            raise ValueError(
+                f"Phone.tele_mm35 ({self.tele_mm35:g} mm) must be at least main_mm35 "
+                f"({self.main_mm35:g} mm): the tele is the narrower lens"
+            )
+        b = self.baseline_m
+        if isinstance(b, bool) or not isinstance(b, int | float | np.integer | np.floating):
+            raise ValueError(f"Phone.baseline_m must be a number (metres), got {b!r}")
+        if not (math.isfinite(float(b)) and abs(float(b)) < 1.0):
+            raise ValueError(f"Phone.baseline_m must be below 1 m, got {b!r}")
+        object.__setattr__(self, "baseline_m", float(b))
+
+    def sizes(self, scale: float = 1.0) -> dict[str, tuple[int, int]]:
+        """``{"tele": (w, h), "main": (w, h)}``: the photo sizes at ``scale`` (rounded, px)."""
+        s = _positive("scale", scale)
+        out = {}
+        for photo, (w, h) in (("tele", self.tele_size), ("main", self.main_size)):
+            ws, hs = max(1, int(round(w * s))), max(1, int(round(h * s)))
+            if min(ws, hs) < _MIN_SIDE_PX:
+                raise ValueError(
+                    f"scale {s:g} makes the {photo} photo {ws}x{hs} px; photos need at least "
+                    f"{_MIN_SIDE_PX} px on each side (use a larger scale)"
+                )
+            out[photo] = (ws, hs)
+        return out
+
+
+#: The phones known by name.
+PHONES: dict[str, Phone] = {
+    "s9plus": Phone(
+        "s9plus",
+        "samsung",
+        "SM-G965F",
+        52.0,
+        26.0,
+        6.0,
+        4.3,
+        (4032, 3024),
+        (4032, 3024),
+        0.01,
+        1 / 25,
+        1 / 25,
+    ),
+}
+
+
+def generic_phone(
+    tele_mm35: float,
+    main_mm35: float,
+    *,
+    size: tuple[int, int] = (4032, 3024),
+    tele_size: tuple[int, int] | None = None,
+    main_size: tuple[int, int] | None = None,
+    baseline_m: float = 0.01,
+    exposure_s: float = 1 / 25,
+    tele_exposure_s: float | None = None,
+    main_exposure_s: float | None = None,
+    crop_factor: float = 26.0 / 4.3,
+    name: str = "generic",
+    make: str = "dualdeblur",
+    model: str = "generic dual camera",
+) -> Phone:
+    """A phone of any two focal lengths, with a 12 MP sensor behind each lens by default.
+
+    Parameters
+    ----------
+    tele_mm35, main_mm35 : float, mm
+        35 mm-equivalent focal lengths (``tele_mm35 >= main_mm35``).
+    size : (width, height), pixels
+        Size of both photos, unless ``tele_size`` / ``main_size`` say otherwise.
+    baseline_m : float, metres
+        The tele's distance to the right of the main.
+    exposure_s : float, seconds
+        Exposure time of both lenses, unless ``tele_exposure_s`` / ``main_exposure_s``.
+    crop_factor : float
+        35 mm-equivalent over real focal length, for EXIF FocalLength (default that
+        of the S9+'s main camera, 26 / 4.3).
+    name, make, model : str
+        The phone's short name and EXIF Make / Model.
+
+    Returns
+    -------
+    Phone
+    """
+    cf = _positive("crop_factor", crop_factor)
+    return Phone(
+        name,
+        make,
+        model,
+        tele_mm35,
+        main_mm35,
+        _positive("tele_mm35", tele_mm35) / cf,
+        _positive("main_mm35", main_mm35) / cf,
+        size if tele_size is None else tele_size,
+        size if main_size is None else main_size,
+        baseline_m,
+        exposure_s if tele_exposure_s is None else tele_exposure_s,
+        exposure_s if main_exposure_s is None else main_exposure_s,
+    )
+
+
+@dataclass
+class PhoneCapture:
+    """Two phone photos of one hand shake and their truth.
+
+    Attributes
+    ----------
+    tele, main : (H, W, 3) float32 ndarray, sRGB-encoded, [0, 1]
+        The blurred photos (each at its own size), before JPEG compression
+        (:func:`read_phone_capture` gives the JPEGs' pixels).
+    rig : Rig
+        The true rig: narrow = tele, wide = main, with its rotation, windows and
+        COR (metres, main frame).
+    truth : dualdeblur.synth.Truth
+        Sharp views (sRGB-encoded, the photos' gain and clipping), depths
+        (metres), MDF poses and weights, trajectory, masks (``disoccluded_*``,
+        ``source_depth_valid``, ``saturated_narrow`` / ``saturated_wide``: where
+        the blurred linear value reached the white level in any channel) and
+        ``info`` (settings and measures; what truth/truth.json holds).
+    phone : Phone
+    exif : dict
+        ``"tele"`` / ``"main"`` -> the EXIF block (bytes, ``b"Exif\\x00\\x00..."``)
+        of that photo's JPEG.
+    timestamps : dict
+        ``"tele"`` / ``"main"`` -> ``{"datetime_original": "YYYY:MM:DD HH:MM:SS",
+        "subsec": "ddd", "start_s": float}``: the EXIF capture time of that
+        photo and its exposure start on the rig's clock (seconds).
+    """
+
+    tele: np.ndarray
+    main: np.ndarray
+    rig: Rig
+    truth: Truth
+    phone: Phone
+    exif: dict = field(default_factory=dict)
+    timestamps: dict = field(default_factory=dict)
+
+
+def _phone(phone) -> Phone:
+    if isinstance(phone, Phone):
+        return phone
+    if isinstance(phone, str) and phone in PHONES:
+        return PHONES[phone]
+    raise ValueError(
+        f"phone must be a Phone or one of {', '.join(sorted(PHONES))}, got {phone!r} "
+        "(generic_phone(tele_mm35, main_mm35) makes any other)"
+    )
+
+
+def phone_rig(
+    phone: Phone,
+    *,
+    scale: float = 1.0,
+    rotation_deg=(0.0, 0.0, 0.0),
+    start_offset_s: float = 0.0,
+    cor=DEFAULT_COR,
+) -> Rig:
+    """The rig of a phone's photos at ``scale``: narrow = tele, wide = main.
+
+    Parameters
+    ----------
+    phone : Phone
+    scale : float
+        Photo size as a fraction of the phone's full size (focal lengths follow
+        from the 35 mm equivalents at that size; principal points at the centres).
+    rotation_deg : (3,) degrees
+        The tele's rotation ``R`` from the main, a rotation vector.
+    start_offset_s : float, seconds
+        The tele's exposure start minus the main's (the main starts at 0).
+    cor : (3,) metres
+        Centre of rotation of the hand shake, main frame.
+
+    Returns
+    -------
+    Rig
+        ``baseline = -R p`` with ``p = (phone.baseline_m, 0, 0)`` (z set to 0).
+    """
+    sizes = phone.sizes(scale)
+    rot = np.radians(_vector3("rotation_deg", rotation_deg))
+    t0 = float(start_offset_s)
+    if not math.isfinite(t0):
+        raise ValueError(f"start_offset_s must be finite seconds, got {start_offset_s!r}")
+    tele = Lens.from_mm35(
+        *sizes["tele"], phone.tele_mm35, exposure=(t0, t0 + phone.tele_exposure_s), name="narrow"
+    )
+    main = Lens.from_mm35(
+        *sizes["main"], phone.main_mm35, exposure=(0.0, phone.main_exposure_s), name="wide"
+    )
+    # The tele's centre p sits to the right of the main's: a main-frame point X is at
+    # R (X - p) in the tele's frame, so the rig's baseline is -R p. Its z component
+    # (|b| sin(angle), under 0.1 mm per degree) is dropped: both lenses see one depth.
+    p = np.array([phone.baseline_m, 0.0, 0.0])
+    R = Rotation.from_rotvec(rot).as_matrix()
+    baseline = -R @ p
+    baseline[2] = 0.0
+    return Rig(tele, main, baseline=baseline, cor=_vector3("cor", cor), rotation=rot)
+
+
+def _vector3(name: str, value) -> np.ndarray:
+    v = np.asarray(value, dtype=np.float64)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} must be three finite numbers [x, y, z], got {value!r}")
+    return v
+
+
+def capture_times(start_offset_s: float) -> dict[str, dict]:
+    """EXIF capture times of the two photos: the main at :data:`CAPTURE_TIME`.
+
+    Returns
+    -------
+    dict
+        ``"tele"`` / ``"main"`` -> ``{"datetime_original", "subsec", "start_s"}``:
+        DateTimeOriginal, SubSecTimeOriginal (3 digits, milliseconds) and the
+        exposure start (seconds on the rig's clock) that they round.
+    """
+    base = datetime.strptime(CAPTURE_TIME, _EXIF_TIME_FORMAT)
+    out = {}
+    for photo, start in (("main", 0.0), ("tele", float(start_offset_s))):
+        t = base + timedelta(milliseconds=int(round(start * 1000.0)))
+        out[photo] = {
+            "datetime_original": t.strftime(_EXIF_TIME_FORMAT),
+            "subsec": f"{t.microsecond // 1000:03d}",
+            "start_s": start,
+        }
+    return out
+
+
+def _fit_source(img, dep, valid, rig: Rig):
+    """The source cut to the main photo's aspect and enlarged so no view upsamples it.
+
+    The central crop keeps the source's convention (it covers the field of view
+    of a :data:`~dualdeblur.synth.SOURCE_FOCAL_MM35` lens, defined on its
+    diagonal) and makes the main photo see all of it rather than past its edges.
+    The image is enlarged with bicubic interpolation, the depth and the mask
+    with the nearest neighbour (no depth between two surfaces).
+    """
+    hs, ws = dep.shape
+    aspect = rig.wide.width / rig.wide.height
+    if ws > hs * aspect + 1:
+        w2 = int(round(hs * aspect))
+        x0 = (ws - w2) // 2
+        img, dep, valid = img[:, x0 : x0 + w2], dep[:, x0 : x0 + w2], valid[:, x0 : x0 + w2]
+    elif hs > ws / aspect + 1:
+        h2 = int(round(ws / aspect))
+        y0 = (hs - h2) // 2
+        img, dep, valid = img[y0 : y0 + h2], dep[y0 : y0 + h2], valid[y0 : y0 + h2]
+    hs, ws = dep.shape
+    f_src = Lens.from_mm35(ws, hs, SOURCE_FOCAL_MM35).focal_px
+    need = rig.max_focal_px / f_src
+    factor = 1.0
+    if need > 1.0:
+        k = need
+        while True:  # the smallest size whose focal length is not below the views'
+            w2, h2 = int(math.ceil(ws * k)), int(math.ceil(hs * k))
+            if Lens.from_mm35(w2, h2, SOURCE_FOCAL_MM35).focal_px >= rig.max_focal_px:
+                break
+            k *= 1.0 + 1e-4
+        factor = w2 / ws
+        img = np.clip(cv2.resize(img, (w2, h2), interpolation=cv2.INTER_CUBIC), 0.0, 1.0)
+        dep = cv2.resize(dep, (w2, h2), interpolation=cv2.INTER_NEAREST)
+        valid = cv2.resize(valid.astype(np.uint8), (w2, h2), interpolation=cv2.INTER_NEAREST)
+        valid = valid.astype(bool)
+    return (
+        np.ascontiguousarray(img, dtype=DTYPE),
+        np.ascontiguousarray(dep),
+        np.ascontiguousarray(valid),
+        factor,
+    )
+
+
+def simulate_phone(
+    image,
+    depth,
+    *,
+    phone: str | Phone = "s9plus",
+    scale: float = 1.0,
+    blur_px: float | None = None,
+    rng=None,
+    noise: float = DEFAULT_NOISE,
+    rotation_deg=None,
+    start_offset_s: float = 0.0,
+    highlight_share: float = 0.01,
+    cor=None,
+    valid=None,
+) -> PhoneCapture:
+    """Simulate the tele and main photos of a phone blurred by one hand shake.
+
+    Parameters
+    ----------
+    image : (Hs, Ws, 3) or (Hs, Ws) float array, sRGB-encoded, [0, 1]
+        Sharp source image covering the field of view of a 26 mm-equivalent lens
+        (:data:`dualdeblur.synth.SOURCE_FOCAL_MM35`); any aspect (it is cut to the
+        main photo's, centred) and any size (it is enlarged, bicubic, when the
+        tele would see it at more than its resolution).
+    depth : (Hs, Ws) float array, metres
+        Its depth (finite, > 0).
+    phone : str or Phone
+        A name of :data:`PHONES` or a :class:`Phone` (:func:`generic_phone`). Its
+        main lens must not be wider than the source (``main_mm35 >= 26``).
+    scale : float
+        Photo size as a fraction of the phone's full size (0.25: 1008 x 756 for a
+        12 MP phone); focal lengths follow from the 35 mm equivalents.
+    blur_px : float, pixels, optional
+        Largest image motion on the tele photo over its exposure; default
+        :data:`FULL_SCALE_BLUR_PX` times ``scale``.
+    rng : int or numpy.random.Generator, optional
+        Seed of the rotation draw, the trajectory and the noise (in that order).
+    noise : float
+        Standard deviation of white Gaussian noise in linear light, levels of 255
+        of the white level.
+    rotation_deg : (3,) degrees, optional
+        The tele's rotation from the main (rotation vector); default each axis
+        drawn uniformly in +-:data:`ROTATION_DRAW_DEG` from ``rng``.
+    start_offset_s : float, seconds
+        The tele's exposure start minus the main's.
+    highlight_share : float in [0, 0.5]
+        Share of the sharp main view's pixels the gain puts at the white level.
+    cor : (3,) metres, optional
+        Centre of rotation, main frame; default :data:`dualdeblur.synth.DEFAULT_COR`.
+    valid : (Hs, Ws) bool, optional
+        Where the source depth was measured (kept, fitted like the source, in
+        the truth's ``source_depth_valid`` mask).
+
+    Returns
+    -------
+    PhoneCapture
+        ``truth.info`` holds the settings and measures (``gain``,
+        ``psnr_blurred_tele`` / ``_main`` in dB on the sRGB-encoded photos,
+        ``saturated_share_tele`` / ``_main``, ``rotation_deg``, ...).
+
+    Raises
+    ------
+    ValueError
+        Bad settings or inputs (the message names them).
+    """
+    ph = _phone(phone)
+    scale = _positive("scale", scale)
+    share = _positive("highlight_share", highlight_share, allow_zero=True)
+    if share > 0.5:
+        raise ValueError(f"highlight_share must be at most 0.5, got {share:g}")
+    if ph.main_mm35 < SOURCE_FOCAL_MM35 - 1e-9:
+        raise ValueError(
+            f"the main lens ({ph.main_mm35:g} mm) sees more than the source image "
+            f"({SOURCE_FOCAL_MM35:g} mm-equivalent); give a phone whose main is at least "
+            f"{SOURCE_FOCAL_MM35:g} mm"
+        )
+    if blur_px is None:
+        blur_px = FULL_SCALE_BLUR_PX * scale
+    blur_px = _positive("blur_px", blur_px, allow_zero=True)
+    noise = _positive("noise", noise, allow_zero=True)
+    seed = int(rng) if isinstance(rng, int | np.integer) and not isinstance(rng, bool) else None
+    rng = np.random.default_rng(rng)
+    if rotation_deg is None:
+        rotation_deg = rng.uniform(-ROTATION_DRAW_DEG, ROTATION_DRAW_DEG, 3)
+    rotation_deg = _vector3("rotation_deg", rotation_deg)
+    rig = phone_rig(
+        ph,
+        scale=scale,
+        rotation_deg=rotation_deg,
+        start_offset_s=start_offset_s,
+        cor=DEFAULT_COR if cor is None else cor,
+    )
+
+    img = np.asarray(image, dtype=DTYPE)
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"image must be (H, W, 3) RGB or (H, W) grey, got shape {img.shape}")
+    if not np.all(np.isfinite(img)):
+        raise ValueError("image has NaN or inf values")
+    dep = np.asarray(depth, np.float32)
+    if dep.shape != img.shape[:2]:
+        raise ValueError(
+            f"depth map is {dep.shape[1]}x{dep.shape[0]} but the image is "
+            f"{img.shape[1]}x{img.shape[0]}; they must have the same size"
+        )
+    given_valid = valid is not None
+    mask = np.ones(dep.shape, bool) if valid is None else np.asarray(valid, bool)
+    if mask.shape != dep.shape:
+        raise ValueError(f"valid is {mask.shape[::-1]} but the depth is {dep.shape[::-1]}")
+    source_size = (img.shape[1], img.shape[0])
+    lin, dep, mask, enlarged = _fit_source(srgb_to_linear(img), dep, mask, rig)
+
+    # Blur (linear in the image) the linear source as it is, then apply the gain:
+    # the same as blurring the brightened scene, whose highlights pass 1.0.
+    cap = simulate(
+        lin,
+        dep,
+        rig=rig,
+        blur_px=blur_px,
+        rng=rng,
+        noise=0.0,
+        valid=mask if given_valid else None,
+    )
+    t = cap.truth
+    peak = np.max(t.wide, axis=2)
+    level = float(np.quantile(peak, 1.0 - share)) if share > 0 else float(peak.max())
+    if not level > 0:
+        raise ValueError("the image is black: no gain brings its highlights to the white level")
+    gain = 1.0 / level
+
+    photos, sharp, masks = {}, {}, dict(t.masks)
+    info = dict(t.info)
+    for photo, lens in _PHOTOS.items():
+        b = getattr(cap, lens).astype(np.float64) * gain
+        if noise > 0:
+            b += rng.normal(0.0, noise / 255.0, b.shape)
+        saturated = np.any(b >= 1.0, axis=2)
+        masks[f"saturated_{lens}"] = saturated
+        photos[photo] = linear_to_srgb(b)  # clips to [0, 1]
+        sharp[lens] = linear_to_srgb(getattr(t, lens).astype(np.float64) * gain)
+        info[f"saturated_share_{photo}"] = float(saturated.mean())
+    for photo, lens in _PHOTOS.items():
+        info.pop(f"psnr_blurred_{lens}", None)  # of the linear views: replaced
+        info[f"psnr_blurred_{photo}"] = psnr(photos[photo], sharp[lens])
+        info[f"extent_px_{photo}"] = info.pop(f"extent_px_{lens}")
+    times = capture_times(start_offset_s)
+    info.update(
+        {
+            "config": "phone",
+            "phone": ph.name,
+            "scale": scale,
+            "gain": gain,
+            "highlight_share": share,
+            "rotation_deg": rotation_deg.tolist(),
+            "start_offset_s": float(start_offset_s),
+            "source_size": list(source_size),
+            "source_enlarged": enlarged,
+            "noise_sigma_255": noise,
+            "noise_space": "linear",
+        }
+    )
+    if seed is not None:
+        info["seed"] = seed
+    truth = replace(t, narrow=sharp["narrow"], wide=sharp["wide"], masks=masks, info=info)
+    exif = {}
+    for photo, lens in _PHOTOS.items():
+        ln = rig.lens(lens)
+        exif[photo] = exif_block(
+            make=ph.make,
+            model=ph.model,
+            focal_mm=getattr(ph, f"{photo}_focal_mm"),
+            focal_mm35=getattr(ph, f"{photo}_mm35"),
+            exposure_s=getattr(ph, f"{photo}_exposure_s"),
+            datetime_original=times[photo]["datetime_original"],
+            subsec=times[photo]["subsec"],
+            width=ln.width,
+            height=ln.height,
+        )
+    return PhoneCapture(
+        tele=photos["tele"],
+        main=photos["main"],
+        rig=rig,
+        truth=truth,
+        phone=ph,
+        exif=exif,
+        timestamps=times,
+    )
+
+
+# ----------------------------------------------------------------------- disk
+def _write_jpeg(path: Path, image: np.ndarray, exif: bytes, quality: int) -> None:
+    pixels = np.rint(np.clip(np.asarray(image, np.float64), 0.0, 1.0) * 255).astype(np.uint8)
+    with atomic_file(path, suffix=path.suffix) as tmp:
+        Image.fromarray(pixels).save(
+            tmp, format="JPEG", quality=int(quality), subsampling=0, exif=exif
+        )
+
+
+def write_phone_capture(cap: PhoneCapture, path, *, quality: int = PHONE_JPEG_QUALITY) -> Path:
+    """Write a phone capture folder (whole or not at all; never overwrites).
+
+    Layout::
+
+        tele.jpg, main.jpg          the blurred photos (JPEG ``quality``, 4:4:4, EXIF)
+        truth/rig.toml              the true rig (dualdeblur.camera), true COR included
+        truth/narrow.png, wide.png  sharp views, sRGB-encoded, 16 bit
+        truth/depth_narrow.npy, depth_wide.npy   float32 metres
+        truth/poses.npy             (N, 3) rotation vectors of the MDFs (radians)
+        truth/mdf_narrow.npy, mdf_wide.npy       (N,) MDFs on those poses
+        truth/trajectory.npz        times (s), rotvecs (radians)
+        truth/masks.npz             boolean masks (disocclusion, saturation, valid depth)
+        truth/truth.json            phone, scale, gain, quality, COR, baseline,
+                                    rotation_deg, exposures, start offset, EXIF
+                                    times, blurred PSNRs, seed / scene if known
+
+    Parameters
+    ----------
+    cap : PhoneCapture
+    path : str or path-like
+        Folder to create (must not exist, or be empty).
+    quality : int
+        JPEG quality, 1..100.
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    if isinstance(quality, bool) or not isinstance(quality, int | np.integer):
+        raise ValueError(f"quality must be an integer in 1..100, got {quality!r}")
+    if not 1 <= quality <= 100:
+        raise ValueError(f"quality must be an integer in 1..100, got {quality!r}")
+    path = Path(path)
+    t = cap.truth
+    with output_folder(path) as tmp:
+        for photo in _PHOTOS:
+            _write_jpeg(tmp / f"{photo}.jpg", getattr(cap, photo), cap.exif[photo], quality)
+        td = tmp / "truth"
+        td.mkdir()
+        write_rig(cap.rig, td / "rig.toml")
+        write_image(td / "narrow.png", t.narrow, bit_depth=16)
+        write_image(td / "wide.png", t.wide, bit_depth=16)
+        np.save(td / "depth_narrow.npy", t.depth_narrow.astype(np.float32))
+        np.save(td / "depth_wide.npy", t.depth_wide.astype(np.float32))
+        np.save(td / "poses.npy", t.poses)
+        np.save(td / "mdf_narrow.npy", t.mdf_narrow)
+        np.save(td / "mdf_wide.npy", t.mdf_wide)
+        np.savez(td / "trajectory.npz", **t.trajectory.to_npz_dict())
+        np.savez_compressed(td / "masks.npz", **t.masks)
+        meta = dict(t.info)
+        r = cap.rig
+        meta.update(
+            {
+                "phone": asdict(cap.phone),
+                "quality": int(quality),
+                "cor": t.cor.tolist(),
+                "baseline": r.baseline.tolist(),
+                "rotation_deg": np.degrees(r.rotation).tolist(),
+                "exposure_tele": list(r.narrow.exposure),
+                "exposure_main": list(r.wide.exposure),
+                "timestamps": cap.timestamps,
+                "dualdeblur_version": __version__,
+            }
+        )
+        (td / "truth.json").write_text(json.dumps(meta, indent=2) + "\n")
+    return path
+
+
+def read_phone_capture(path) -> PhoneCapture:
+    """Read a folder written by :func:`write_phone_capture`.
+
+    Returns
+    -------
+    PhoneCapture
+        ``tele`` / ``main`` are the JPEGs' pixels (:func:`dualdeblur.photo.read_photo`,
+        float32 sRGB-encoded), ``exif`` their EXIF blocks as stored, the rest as
+        written (``truth.info`` is truth/truth.json).
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise FileNotFoundError(f"{path}: no such phone capture folder")
+    td = path / "truth"
+    meta = json.loads((td / "truth.json").read_text())
+    photos, exif = {}, {}
+    for photo in _PHOTOS:
+        photos[photo], pinfo = read_photo(path / f"{photo}.jpg")
+        exif[photo] = pinfo.exif
+    rig = read_rig(td / "rig.toml")
+    with np.load(td / "trajectory.npz") as z:
+        traj = Trajectory.from_npz_dict(dict(z))
+    with np.load(td / "masks.npz") as z:
+        masks = {k: z[k] for k in z.files}
+    truth = Truth(
+        narrow=read_image(td / "narrow.png"),
+        wide=read_image(td / "wide.png"),
+        depth_narrow=np.load(td / "depth_narrow.npy"),
+        depth_wide=np.load(td / "depth_wide.npy"),
+        poses=np.load(td / "poses.npy"),
+        mdf_narrow=np.load(td / "mdf_narrow.npy"),
+        mdf_wide=np.load(td / "mdf_wide.npy"),
+        cor=np.asarray(meta["cor"], dtype=np.float64),
+        trajectory=traj,
+        masks=masks,
+        info=meta,
+    )
+    p = dict(meta["phone"])
+    p["tele_size"], p["main_size"] = tuple(p["tele_size"]), tuple(p["main_size"])
+    return PhoneCapture(
+        tele=photos["tele"],
+        main=photos["main"],
+        rig=rig,
+        truth=truth,
+        phone=Phone(**p),
+        exif=exif,
+        timestamps=meta["timestamps"],
+    )
