@@ -359,3 +359,19 @@ def test_warp_wide_to_narrow_undoes_the_rotation_for_far_points():
 
     parallel = warp_wide_to_narrow(t.wide, replace(cap.rig, rotation=np.zeros(3)))
     assert np.median(np.abs(grey(parallel) - grey(t.narrow))[inner]) > 2 * np.median(err)
+
+
+def test_large_images_are_matched_reduced_and_returned_at_full_size():
+    img, dep = two_layer_scene()
+    cap = simulate(img, dep, config="narrow-wide", rng=0, noise=0, baseline=(0.03, 0, 0))
+    t = cap.truth
+    full = estimate_depth(t.narrow, t.wide, cap.rig, matcher="flow")
+    half = estimate_depth(t.narrow, t.wide, cap.rig, matcher="flow", max_side_px=32)
+    for a, b in ((full.narrow, half.narrow), (full.wide, half.wide)):
+        assert a.shape == b.shape and a.dtype == b.dtype
+    assert half.wide_measured.dtype == bool and half.wide_measured.shape == cap.rig.wide.shape
+    ok = ~t.masks["disoccluded_narrow"]
+    rel = np.abs(half.narrow - t.depth_narrow)[ok] / t.depth_narrow[ok]
+    assert np.median(rel) < 0.15
+    # the disparity is in full-size pixels
+    assert np.median(half.disparity[ok]) == pytest.approx(np.median(full.disparity[ok]), rel=0.1)

@@ -56,6 +56,7 @@ __all__ = [
     "DIS_PRESETS",
     "FLOW_METHODS",
     "MATCHERS",
+    "MAX_MATCH_SIDE_PX",
     "MISREGISTRATION_PX",
     "SGBM_MIN_SIDE_PX",
     "SGBM_RANGE_MARGIN_PX",
@@ -88,6 +89,11 @@ DEFAULT_DIS_PRESET = "medium"
 #: too few levels are left and large disparities are missed, so such images
 #: are upsampled (bicubic) to this size for the flow (docs/depth.md).
 DIS_MIN_SIZE_PX = 256
+
+#: Longest narrow side (pixels) the depth step matches at (:func:`estimate_depth`'s
+#: ``max_side_px``): larger images are matched reduced to it. Semi-global
+#: matching's cost volume grows with pixels x disparities (12 GB at 12 MP).
+MAX_MATCH_SIDE_PX = 2048
 
 #: A median flow across the baseline larger than this (pixels of the narrow view
 #: at full size) means the two views are not related by the baseline alone:
@@ -396,6 +402,7 @@ def estimate_depth(
     median_px: int = 5,
     flow="dis",
     matcher: str = "auto",
+    max_side_px: int | None = MAX_MATCH_SIDE_PX,
 ) -> DepthEstimate:
     """Depth of both views from the current latent images (DL-BMD depth step).
 
@@ -428,6 +435,13 @@ def estimate_depth(
         ``cross_baseline_px``. ``"flow"``: the flow's disparity itself (the
         method before 2026-12; smooths across depth edges). docs/depth.md
         compares them.
+    max_side_px : int or None, pixels
+        Match images whose narrow view's longer side exceeds this at that size
+        (area-averaged; the rig scaled alike) and bring the depth maps, masks
+        and confidence back to full size (nearest neighbour; the disparity
+        scaled with the image). Semi-global matching holds a cost volume of
+        ``pixels x disparities``, which at 12 MP takes about 12 GB; the blur
+        model needs no finer depth. None: always at full size.
 
     Returns
     -------
@@ -458,6 +472,17 @@ def estimate_depth(
     near, far = _check_bounds(depth_bounds)
     b = _baseline_xy(rig)
     median_px = _check_median(median_px)
+    if max_side_px is not None and max(rig.narrow.shape) > max_side_px:
+        return _estimate_reduced(
+            narrow,
+            wide,
+            rig,
+            max_side_px,
+            depth_bounds=depth_bounds,
+            median_px=median_px,
+            flow=flow,
+            matcher=matcher,
+        )
     fn = _flow_fn(flow)
     if matcher not in MATCHERS:
         raise ValueError(f"matcher must be one of {', '.join(MATCHERS)}, got {matcher!r}")
@@ -499,6 +524,35 @@ def estimate_depth(
         disparity=disparity,
         cross_baseline_px=cross_baseline_shift(f, b),
         confidence=confidence,
+    )
+
+
+def _estimate_reduced(narrow, wide, rig: Rig, max_side_px: int, **kwargs) -> DepthEstimate:
+    """:func:`estimate_depth` at a longer side of ``max_side_px``, back at full size."""
+    k = max_side_px / max(rig.narrow.shape)
+    small = rig.scaled(k)
+    images = []
+    for img, which in ((narrow, "narrow"), (wide, "wide")):
+        a = _check_image(img, rig, which)
+        lens = small.lens(which)
+        images.append(cv2.resize(a, (lens.width, lens.height), interpolation=cv2.INTER_AREA))
+    est = estimate_depth(*images, small, max_side_px=None, **kwargs)
+
+    def up(a, lens, interpolation=cv2.INTER_NEAREST):
+        a = np.asarray(a)
+        dtype = a.dtype
+        src = a.astype(np.uint8) if dtype is np.dtype(bool) else a
+        out = cv2.resize(src, (lens.width, lens.height), interpolation=interpolation)
+        return out.astype(dtype) if dtype is np.dtype(bool) else out
+
+    conf = None if est.confidence is None else up(est.confidence, rig.narrow, cv2.INTER_LINEAR)
+    return DepthEstimate(
+        narrow=up(est.narrow, rig.narrow),
+        wide=up(est.wide, rig.wide),
+        wide_measured=up(est.wide_measured, rig.wide),
+        disparity=(up(est.disparity, rig.narrow) / k).astype(np.float32),
+        cross_baseline_px=est.cross_baseline_px / k,
+        confidence=conf,
     )
 
 
