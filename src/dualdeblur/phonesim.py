@@ -38,7 +38,6 @@ Conventions
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import asdict, dataclass, field, replace
 from datetime import datetime, timedelta
@@ -49,14 +48,20 @@ import numpy as np
 from PIL import Image
 from scipy.spatial.transform import Rotation
 
-from ._version import __version__
 from .camera import Lens, Rig, read_rig, write_rig
 from .colour import DTYPE, linear_to_srgb, srgb_to_linear
-from .io import atomic_file, output_folder, read_image, write_image
+from .io import atomic_file, output_folder
 from .metrics import psnr
 from .photo import exif_block, read_photo
-from .synth import DEFAULT_COR, DEFAULT_NOISE, SOURCE_FOCAL_MM35, Truth, simulate
-from .trajectory import Trajectory
+from .synth import (
+    DEFAULT_COR,
+    DEFAULT_NOISE,
+    SOURCE_FOCAL_MM35,
+    Truth,
+    read_truth,
+    simulate,
+    write_truth,
+)
 
 __all__ = [
     "CAPTURE_TIME",
@@ -668,34 +673,19 @@ def write_phone_capture(cap: PhoneCapture, path, *, quality: int = PHONE_JPEG_QU
     with output_folder(path) as tmp:
         for photo in _PHOTOS:
             _write_jpeg(tmp / f"{photo}.jpg", getattr(cap, photo), cap.exif[photo], quality)
-        td = tmp / "truth"
-        td.mkdir()
-        write_rig(cap.rig, td / "rig.toml")
-        write_image(td / "narrow.png", t.narrow, bit_depth=16)
-        write_image(td / "wide.png", t.wide, bit_depth=16)
-        np.save(td / "depth_narrow.npy", t.depth_narrow.astype(np.float32))
-        np.save(td / "depth_wide.npy", t.depth_wide.astype(np.float32))
-        np.save(td / "poses.npy", t.poses)
-        np.save(td / "mdf_narrow.npy", t.mdf_narrow)
-        np.save(td / "mdf_wide.npy", t.mdf_wide)
-        np.savez(td / "trajectory.npz", **t.trajectory.to_npz_dict())
-        np.savez_compressed(td / "masks.npz", **t.masks)
-        meta = dict(t.info)
         r = cap.rig
-        meta.update(
-            {
-                "phone": asdict(cap.phone),
-                "quality": int(quality),
-                "cor": t.cor.tolist(),
-                "baseline": r.baseline.tolist(),
-                "rotation_deg": np.degrees(r.rotation).tolist(),
-                "exposure_tele": list(r.narrow.exposure),
-                "exposure_main": list(r.wide.exposure),
-                "timestamps": cap.timestamps,
-                "dualdeblur_version": __version__,
-            }
-        )
-        (td / "truth.json").write_text(json.dumps(meta, indent=2) + "\n")
+        meta = {
+            "phone": asdict(cap.phone),
+            "quality": int(quality),
+            "cor": t.cor.tolist(),
+            "baseline": r.baseline.tolist(),
+            "rotation_deg": np.degrees(r.rotation).tolist(),
+            "exposure_tele": list(r.narrow.exposure),
+            "exposure_main": list(r.wide.exposure),
+            "timestamps": cap.timestamps,
+        }
+        td = write_truth(tmp / "truth", t, meta)
+        write_rig(cap.rig, td / "rig.toml")
     return path
 
 
@@ -713,29 +703,13 @@ def read_phone_capture(path) -> PhoneCapture:
     if not path.is_dir():
         raise FileNotFoundError(f"{path}: no such phone capture folder")
     td = path / "truth"
-    meta = json.loads((td / "truth.json").read_text())
+    truth = read_truth(td)
+    meta = truth.info
     photos, exif = {}, {}
     for photo in _PHOTOS:
         photos[photo], pinfo = read_photo(path / f"{photo}.jpg")
         exif[photo] = pinfo.exif
     rig = read_rig(td / "rig.toml")
-    with np.load(td / "trajectory.npz") as z:
-        traj = Trajectory.from_npz_dict(dict(z))
-    with np.load(td / "masks.npz") as z:
-        masks = {k: z[k] for k in z.files}
-    truth = Truth(
-        narrow=read_image(td / "narrow.png"),
-        wide=read_image(td / "wide.png"),
-        depth_narrow=np.load(td / "depth_narrow.npy"),
-        depth_wide=np.load(td / "depth_wide.npy"),
-        poses=np.load(td / "poses.npy"),
-        mdf_narrow=np.load(td / "mdf_narrow.npy"),
-        mdf_wide=np.load(td / "mdf_wide.npy"),
-        cor=np.asarray(meta["cor"], dtype=np.float64),
-        trajectory=traj,
-        masks=masks,
-        info=meta,
-    )
     p = dict(meta["phone"])
     p["tele_size"], p["main_size"] = tuple(p["tele_size"]), tuple(p["main_size"])
     return PhoneCapture(

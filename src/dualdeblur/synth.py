@@ -57,8 +57,10 @@ __all__ = [
     "fill_rows_background",
     "render_view",
     "simulate",
+    "read_truth",
     "unconstrained_setup",
     "write_capture",
+    "write_truth",
 ]
 
 #: Table S1's configurations: (narrow, wide) 35 mm-equivalent focal lengths, mm.
@@ -563,29 +565,65 @@ def write_capture(capture: Capture, path, *, bit_depth: int = 8) -> Path:
         write_rig(rig, tmp / "rig.toml")
         t = capture.truth
         if t is not None:
-            td = tmp / "truth"
-            td.mkdir()
-            write_image(td / "narrow.png", t.narrow, bit_depth=16)
-            write_image(td / "wide.png", t.wide, bit_depth=16)
-            np.save(td / "depth_narrow.npy", t.depth_narrow.astype(np.float32))
-            np.save(td / "depth_wide.npy", t.depth_wide.astype(np.float32))
-            np.save(td / "poses.npy", t.poses)
-            np.save(td / "mdf_narrow.npy", t.mdf_narrow)
-            np.save(td / "mdf_wide.npy", t.mdf_wide)
-            np.savez(td / "trajectory.npz", **t.trajectory.to_npz_dict())
-            np.savez_compressed(td / "masks.npz", **t.masks)
-            meta = dict(t.info)
-            meta.update(
+            write_truth(
+                tmp / "truth",
+                t,
                 {
                     "cor": t.cor.tolist(),
                     "baseline": capture.rig.baseline.tolist(),
                     "exposure_narrow": list(capture.rig.narrow.exposure),
                     "exposure_wide": list(capture.rig.wide.exposure),
-                    "dualdeblur_version": __version__,
-                }
+                },
             )
-            (td / "truth.json").write_text(json.dumps(meta, indent=2) + "\n")
     return path
+
+
+def write_truth(folder, truth: Truth, meta: dict) -> Path:
+    """Write the truth of a simulated capture into ``folder`` (created; the caller's
+    temporary output, :func:`dualdeblur.io.output_folder`).
+
+    The files of :func:`write_capture`'s ``truth/``; ``truth.json`` holds
+    ``truth.info`` updated with ``meta`` and the package version.
+    """
+    td = Path(folder)
+    td.mkdir()
+    write_image(td / "narrow.png", truth.narrow, bit_depth=16)
+    write_image(td / "wide.png", truth.wide, bit_depth=16)
+    np.save(td / "depth_narrow.npy", truth.depth_narrow.astype(np.float32))
+    np.save(td / "depth_wide.npy", truth.depth_wide.astype(np.float32))
+    np.save(td / "poses.npy", truth.poses)
+    np.save(td / "mdf_narrow.npy", truth.mdf_narrow)
+    np.save(td / "mdf_wide.npy", truth.mdf_wide)
+    np.savez(td / "trajectory.npz", **truth.trajectory.to_npz_dict())
+    np.savez_compressed(td / "masks.npz", **truth.masks)
+    doc = dict(truth.info)
+    doc.update(meta)
+    doc["dualdeblur_version"] = __version__
+    (td / "truth.json").write_text(json.dumps(doc, indent=2) + "\n")
+    return td
+
+
+def read_truth(folder) -> Truth:
+    """Read the ``truth/`` folder that :func:`write_truth` wrote (``info`` = truth.json)."""
+    td = Path(folder)
+    meta = json.loads((td / "truth.json").read_text())
+    with np.load(td / "trajectory.npz") as z:
+        traj = Trajectory.from_npz_dict(dict(z))
+    with np.load(td / "masks.npz") as z:
+        masks = {k: z[k] for k in z.files}
+    return Truth(
+        narrow=read_image(td / "narrow.png"),
+        wide=read_image(td / "wide.png"),
+        depth_narrow=np.load(td / "depth_narrow.npy"),
+        depth_wide=np.load(td / "depth_wide.npy"),
+        poses=np.load(td / "poses.npy"),
+        mdf_narrow=np.load(td / "mdf_narrow.npy"),
+        mdf_wide=np.load(td / "mdf_wide.npy"),
+        cor=np.asarray(meta["cor"], dtype=np.float64),
+        trajectory=traj,
+        masks=masks,
+        info=meta,
+    )
 
 
 def read_capture(path) -> Capture:
@@ -596,27 +634,8 @@ def read_capture(path) -> Capture:
     rig = read_rig(path / "rig.toml")
     narrow = read_image(path / _IMAGE_NAMES["narrow"])
     wide = read_image(path / _IMAGE_NAMES["wide"])
-    truth = None
     td = path / "truth"
-    if td.is_dir():
-        meta = json.loads((td / "truth.json").read_text())
-        with np.load(td / "trajectory.npz") as z:
-            traj = Trajectory.from_npz_dict(dict(z))
-        with np.load(td / "masks.npz") as z:
-            masks = {k: z[k] for k in z.files}
-        truth = Truth(
-            narrow=read_image(td / "narrow.png"),
-            wide=read_image(td / "wide.png"),
-            depth_narrow=np.load(td / "depth_narrow.npy"),
-            depth_wide=np.load(td / "depth_wide.npy"),
-            poses=np.load(td / "poses.npy"),
-            mdf_narrow=np.load(td / "mdf_narrow.npy"),
-            mdf_wide=np.load(td / "mdf_wide.npy"),
-            cor=np.asarray(meta["cor"]),
-            trajectory=traj,
-            masks=masks,
-            info=meta,
-        )
+    truth = read_truth(td) if td.is_dir() else None
     if truth is not None:
         rig = rig.with_cor(truth.cor)  # the simulated rig, as it was
     return Capture(narrow, wide, rig, truth)
