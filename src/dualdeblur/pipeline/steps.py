@@ -21,13 +21,12 @@ import numpy as np
 from ..blur import LensBlur, WarpAdjoint
 from ..camera import LENSES, Rig, exposure_overlap
 from ..colour import grey
-from ..operators import KnownPixels
 from ..patchblur import PatchBlur
 from ..poses import PoseGrid, carry_support, merge_poses, splat_to_grid
 from ..solve.cor import estimate_cor
 from ..solve.depth import estimate_depth
 from ..solve.latent import fourier_preconditioner, tv_deblur
-from ..solve.mdf import estimate_mdf, prior_weight, sample_pixels
+from ..solve.mdf import estimate_mdf, prior_weight
 from .settings import Settings
 from .state import State
 
@@ -194,7 +193,6 @@ class MdfStep:
                 max_pixels=settings.mdf_max_pixels,
                 border=MDF_BORDER,
                 rng=settings.seed,
-                pixels=None if state.known is None else _known_pixels(state, k, settings),
             )
         for k in LENSES:
             # drop the long tail of tiny weights (as kernel estimators do), keep the mass 1
@@ -206,16 +204,6 @@ class MdfStep:
             state.mdf[k] = resplat(grid, state.mdf[k], new_grid)
         state.grid = new_grid
         state.info["centre_shift"] = centre_mdfs(state)
-
-
-def _known_pixels(state: State, k: str, settings: Settings) -> np.ndarray:
-    return sample_pixels(
-        state.known[k].shape,
-        max_pixels=settings.mdf_max_pixels,
-        border=MDF_BORDER,
-        rng=settings.seed,
-        mask=state.known[k],
-    )
 
 
 def latent_step(state: State, settings: Settings) -> None:
@@ -242,10 +230,6 @@ def latent_step(state: State, settings: Settings) -> None:
         lens_op = lens_operator(state, k, poses, mdf, cache=True, active=True, pool=state.pool)
         weight = settings.tv_weight if state.rgb else settings.tv_weight_intermediate
         blur = latent_blur(lens_op)
-        if state.known is not None:
-            blur = KnownPixels(blur, state.known[k])
-            m = state.known[k] if blurred.ndim == 2 else state.known[k][..., None]
-            blurred = np.where(m, blurred, 0.0).astype(np.float32)
         solve = partial(
             tv_deblur,
             blur,
@@ -254,8 +238,7 @@ def latent_step(state: State, settings: Settings) -> None:
             cg_iter=settings.latent_cg_iter,
             preconditioner=partial(fourier_preconditioner, lens_op),
         )
-        base = blur.op if isinstance(blur, KnownPixels) else blur
-        if blurred.ndim == 3 and isinstance(base, PatchBlur):
+        if blurred.ndim == 3 and isinstance(blur, PatchBlur):
             # per-channel TV: the channels are separate problems, and one at a time the
             # solver holds a third of the memory (PatchBlur blurs per channel anyway)
             channels = [solve(blurred[..., c], x0=x0[..., c]) for c in range(blurred.shape[2])]
