@@ -15,9 +15,9 @@ __all__ = ["add_parser", "add_photo_arguments", "inferred_rig", "run"]
 
 #: What the rig flags say, for ``--help`` of ``rig`` and ``deblur``.
 BASELINE_HELP = (
-    "where the tele lens sits relative to the main lens, metres, x right and y down in the "
-    f"upright photos (default {DEFAULT_BASELINE_M:g} 0: {100 * DEFAULT_BASELINE_M:g} cm to the "
-    "right; if the depth check says the disparities have the wrong sign, flip X)"
+    "the tele lens's position relative to the main lens, metres, x right and y down in the "
+    f"upright photos (default: {100 * DEFAULT_BASELINE_M:g} cm, on the side the photos' "
+    "parallax shows; a side the photos contradict is refused)"
 )
 
 
