@@ -39,12 +39,7 @@ from dualdeblur.photo import read_photo
 
 BORDER = 16
 #: The variants: the rig deblurred with, and whether photos are decoded to linear light.
-VARIANTS = {
-    "inferred": ("inferred", True, False),
-    "true": ("true", True, False),
-    "true-srgb": ("true", False, False),
-    "true-sat": ("true", True, True),
-}
+VARIANTS = {"inferred": ("inferred", True), "true": ("true", True), "true-srgb": ("true", False)}
 
 
 def centre_in_main(rig) -> np.ndarray:
@@ -98,13 +93,13 @@ def main(argv=None) -> int:
                 )
                 if not args.rig_only:
                     for v in variants:
-                        which, linear, saturation = VARIANTS[v]
+                        which, linear = VARIANTS[v]
                         rig = (
                             inferred.rig if which == "inferred" else cap.rig.with_cor(np.zeros(3))
                         )
                         out = Path(tmp) / f"out_{v}"
                         t0 = time.perf_counter()
-                        deblur_photos(pair, rig, out, linear=linear, saturation=saturation)
+                        deblur_photos(pair, rig, out, linear=linear)
                         row[f"{v}_s"] = time.perf_counter() - t0
                         got = [
                             psnr(read_photo(out / f"{n}.jpg")[0], truth[k], border=BORDER)

@@ -21,7 +21,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["BlurOperator", "KnownPixels", "dot_test"]
+__all__ = ["BlurOperator", "dot_test"]
 
 
 @runtime_checkable
@@ -62,39 +62,6 @@ class BlurOperator(Protocol):
     def warp(self, image: np.ndarray, i: int, interpolation: int = ...) -> np.ndarray:
         """``W_i x``: ``image`` seen at pose ``i`` (an OpenCV interpolation flag)."""
         ...
-
-
-class KnownPixels:
-    """A blur seen at the known pixels only: ``M A``, ``M`` the 0/1 mask of ``known``.
-
-    Parameters
-    ----------
-    op : BlurOperator
-    known : (H, W) bool ndarray
-        True where the blurred image is a measurement.
-    """
-
-    def __init__(self, op, known):
-        m = np.asarray(known, bool)
-        if m.shape != tuple(op.shape):
-            raise ValueError(f"known must be {tuple(op.shape)} (H, W), got shape {m.shape}")
-        self.op = op
-        self.known = m
-        self.shape = tuple(op.shape)
-        self.poses = op.poses
-        self._m = m.astype(np.float32)
-
-    def _mask(self, y: np.ndarray) -> np.ndarray:
-        return y * (self._m if y.ndim == 2 else self._m[..., None])
-
-    def forward(self, image: np.ndarray) -> np.ndarray:
-        return self._mask(self.op.forward(image))
-
-    def adjoint(self, image: np.ndarray) -> np.ndarray:
-        return self.op.adjoint(self._mask(np.asarray(image)))
-
-    def normal(self, image: np.ndarray) -> np.ndarray:
-        return self.adjoint(self.forward(image))
 
 
 def dot_test(op, *, channels: int | None = None, dtype=np.float64, rng=0) -> float:

@@ -385,7 +385,6 @@ def deblur_photos(
     settings: Settings | None = None,
     progress: Callable[[str], None] | None = None,
     linear: bool = True,
-    saturation: bool = False,
     quality: int | None = None,
     meta: dict | None = None,
     rig_text: str | None = None,
@@ -437,12 +436,7 @@ def deblur_photos(
     decode = {k: linear and pair.infos[k].encoding == "srgb" for k in ("narrow", "wide")}
     src = {"narrow": pair.tele, "wide": pair.main}
     work = {k: srgb_to_linear(v) if decode[k] else v for k, v in src.items()}
-    unknown = None
-    if saturation:  # any channel at 0.98 of full scale or above: clipped
-        unknown = {k: np.any(src[k] >= 0.98, axis=-1) for k in ("narrow", "wide")}
-    res = deblur(
-        work["narrow"], work["wide"], rig, settings=settings, progress=progress, unknown=unknown
-    )
+    res = deblur(work["narrow"], work["wide"], rig, settings=settings, progress=progress)
     shown = {
         k: linear_to_srgb(getattr(res, k))
         if decode[k] or pair.infos[k].encoding == "linear"

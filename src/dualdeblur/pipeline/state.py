@@ -81,7 +81,6 @@ class State:
     rgb: bool = False
     depth_confidence: np.ndarray | None = None
     depth_misregistration_px: float = math.nan
-    known: PerLens | None = None
     pool: MapPool = field(default_factory=MapPool)
     info: dict = field(default_factory=dict)
 

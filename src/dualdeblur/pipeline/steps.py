@@ -21,13 +21,12 @@ import numpy as np
 from ..blur import LensBlur, WarpAdjoint
 from ..camera import LENSES, Rig, exposure_overlap
 from ..colour import grey
-from ..operators import KnownPixels
 from ..patchblur import PatchBlur
 from ..poses import PoseGrid, carry_support, merge_poses, splat_to_grid
 from ..solve.cor import estimate_cor
 from ..solve.depth import estimate_depth
 from ..solve.latent import fourier_preconditioner, tv_deblur
-from ..solve.mdf import estimate_mdf, prior_weight, sample_pixels
+from ..solve.mdf import estimate_mdf, prior_weight
 from .settings import Settings
 from .state import State
 
@@ -207,16 +206,6 @@ class MdfStep:
         state.info["centre_shift"] = centre_mdfs(state)
 
 
-def _known_pixels(state: State, k: str, settings: Settings) -> np.ndarray:
-    return sample_pixels(
-        state.known[k].shape,
-        max_pixels=settings.mdf_max_pixels,
-        border=MDF_BORDER,
-        rng=settings.seed,
-        mask=state.known[k],
-    )
-
-
 def latent_step(state: State, settings: Settings) -> None:
     """TV-regularised non-blind deblurring of each lens (thesis §5.4, step 4).
 
@@ -241,13 +230,6 @@ def latent_step(state: State, settings: Settings) -> None:
         lens_op = lens_operator(state, k, poses, mdf, cache=True, active=True, pool=state.pool)
         weight = settings.tv_weight if state.rgb else settings.tv_weight_intermediate
         blur = latent_blur(lens_op)
-        if state.known is not None:
-            # one-sided at clipped pixels: fit them only where the start's reblur is
-            # below the clipped value (Whyte et al. 2014); above it they are free
-            x_start = x0 if x0.ndim == blurred.ndim else grey(x0)
-            reblur = blur.forward(np.ascontiguousarray(x_start, np.float32))
-            below = grey(reblur) < grey(blurred) if blurred.ndim == 3 else reblur < blurred
-            blur = KnownPixels(blur, state.known[k] | below)
         solve = partial(
             tv_deblur,
             blur,
@@ -256,8 +238,7 @@ def latent_step(state: State, settings: Settings) -> None:
             cg_iter=settings.latent_cg_iter,
             preconditioner=partial(fourier_preconditioner, lens_op),
         )
-        base = blur.op if isinstance(blur, KnownPixels) else blur
-        if blurred.ndim == 3 and isinstance(base, PatchBlur):
+        if blurred.ndim == 3 and isinstance(blur, PatchBlur):
             # per-channel TV: the channels are separate problems, and one at a time the
             # solver holds a third of the memory (PatchBlur blurs per channel anyway)
             channels = [solve(blurred[..., c], x0=x0[..., c]) for c in range(blurred.shape[2])]

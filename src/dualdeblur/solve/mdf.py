@@ -74,9 +74,7 @@ def image_gradients(image) -> np.ndarray:
     return g
 
 
-def sample_pixels(
-    shape, *, max_pixels: int = 20000, border: int = 0, rng=None, mask=None
-) -> np.ndarray:
+def sample_pixels(shape, *, max_pixels: int = 20000, border: int = 0, rng=None) -> np.ndarray:
     """A uniform random subset of the pixels inside ``border`` (all if they are few).
 
     Rows chosen without looking at either image give an unbiased subsample of
@@ -101,8 +99,6 @@ def sample_pixels(
         raise ValueError(f"border {b} leaves no pixel of a {w}x{h} image")
     yy, xx = np.mgrid[b : h - b, b : w - b]
     idx = (yy * w + xx).ravel()
-    if mask is not None:
-        idx = idx[np.asarray(mask, bool).ravel()[idx]]
     if idx.size > max_pixels:
         rng = np.random.default_rng(rng)
         idx = np.sort(rng.choice(idx, size=max_pixels, replace=False))
