@@ -58,6 +58,7 @@ from .synth import (
     DEFAULT_NOISE,
     SOURCE_FOCAL_MM35,
     Truth,
+    check_source,
     read_truth,
     simulate,
     write_truth,
@@ -529,19 +530,7 @@ def simulate_phone(
         cor=DEFAULT_COR if cor is None else cor,
     )
 
-    img = np.asarray(image, dtype=DTYPE)
-    if img.ndim == 2:
-        img = np.repeat(img[..., None], 3, axis=2)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError(f"image must be (H, W, 3) RGB or (H, W) grey, got shape {img.shape}")
-    if not np.all(np.isfinite(img)):
-        raise ValueError("image has NaN or inf values")
-    dep = np.asarray(depth, np.float32)
-    if dep.shape != img.shape[:2]:
-        raise ValueError(
-            f"depth map is {dep.shape[1]}x{dep.shape[0]} but the image is "
-            f"{img.shape[1]}x{img.shape[0]}; they must have the same size"
-        )
+    img, dep = check_source(image, depth)
     given_valid = valid is not None
     mask = np.ones(dep.shape, bool) if valid is None else np.asarray(valid, bool)
     if mask.shape != dep.shape:

@@ -57,6 +57,7 @@ __all__ = [
     "fill_rows_background",
     "render_view",
     "simulate",
+    "check_source",
     "read_truth",
     "unconstrained_setup",
     "write_capture",
@@ -318,6 +319,28 @@ class Capture:
     truth: Truth | None = None
 
 
+def check_source(image, depth) -> tuple[np.ndarray, np.ndarray]:
+    """A source image and its depth map, checked: ``(H, W, 3)`` float32 RGB, ``(H, W)`` float32.
+
+    A grey image is repeated in three channels; NaN/inf pixels and a depth map
+    of another size are refused (``ValueError``, one line).
+    """
+    img = np.asarray(image, np.float32)
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"image must be (H, W, 3) RGB or (H, W) grey, got shape {img.shape}")
+    if not np.all(np.isfinite(img)):
+        raise ValueError("image has NaN or inf values")
+    dep = np.asarray(depth, np.float32)
+    if dep.shape != img.shape[:2]:
+        raise ValueError(
+            f"depth map is {dep.shape[1]}x{dep.shape[0]} but the image is "
+            f"{img.shape[1]}x{img.shape[0]}; they must have the same size"
+        )
+    return img, dep
+
+
 def simulate(
     image,
     depth,
@@ -383,19 +406,7 @@ def simulate(
     -------
     Capture
     """
-    img = np.asarray(image, np.float32)
-    if img.ndim == 2:
-        img = np.repeat(img[..., None], 3, axis=2)
-    if img.ndim != 3 or img.shape[2] != 3:
-        raise ValueError(f"image must be (H, W, 3) RGB or (H, W) grey, got shape {img.shape}")
-    if not np.all(np.isfinite(img)):
-        raise ValueError("image has NaN or inf values")
-    dep = np.asarray(depth, np.float32)
-    if dep.shape != img.shape[:2]:
-        raise ValueError(
-            f"depth map is {dep.shape[1]}x{dep.shape[0]} but the image is "
-            f"{img.shape[1]}x{img.shape[0]}; they must have the same size"
-        )
+    img, dep = check_source(image, depth)
     if not np.all(np.isfinite(dep)) or np.any(dep <= 0):
         raise ValueError("depth must be finite and > 0 metres everywhere (fill unknown depth)")
     if not (np.isfinite(blur_px) and blur_px >= 0):
