@@ -19,7 +19,6 @@ Usage::
 
     python benchmarks/bench_phone.py [--scenes motorcycle,layers-coffee,layers-astronaut]
         [--seeds 0,1] [--scale 0.25] [--variants inferred,true,true-srgb] [--rig-only]
-        [--refit]
 """
 
 from __future__ import annotations
@@ -37,7 +36,6 @@ from dualdeblur.metrics.image import psnr
 from dualdeblur.phone import deblur_photos, infer_rig, read_photos
 from dualdeblur.phonesim import simulate_phone, write_phone_capture
 from dualdeblur.photo import read_photo
-from dualdeblur.solve.placement import fit_placement
 
 BORDER = 16
 #: The variants: the rig deblurred with, and whether photos are decoded to linear light.
@@ -72,13 +70,6 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", type=float, default=0.25, help="of the phone's 12 MP photos")
     ap.add_argument("--variants", default="inferred,true", help=",".join(VARIANTS))
     ap.add_argument("--rig-only", action="store_true", help="only the rig's errors")
-    ap.add_argument(
-        "--refit",
-        action="store_true",
-        help="also place the tele again on the inferred variant's deblurred photos "
-        "(fit_placement on the results) and report that rotation's errors (a lead for "
-        "the pan, not what deblur writes)",
-    )
     args = ap.parse_args(argv)
     variants = [v for v in args.variants.split(",") if v]
     rows = []
@@ -116,15 +107,6 @@ def main(argv=None) -> int:
                         ]
                         row[f"{v}_tele"], row[f"{v}_main"] = got
                         row[v] = float(np.mean(got))
-                        if args.refit and v == "inferred":
-                            p = fit_placement(
-                                read_photo(out / "tele.jpg")[0],
-                                read_photo(out / "main.jpg")[0],
-                                focal_wide_px=rig.wide.focal_px,
-                                baseline_direction=rig.baseline[:2],
-                            )
-                            d = np.degrees(p.rotation - cap.rig.rotation)
-                            row["refit_x"], row["refit_y"], row["refit_z"] = d
             rows.append(row)
             print(
                 "  ".join(
