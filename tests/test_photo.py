@@ -13,7 +13,7 @@ import pytest
 from PIL import Image, ImageOps, JpegImagePlugin
 from PIL.TiffImagePlugin import IFDRational
 
-from dualdeblur import photo
+from dualdeblur import exif, photo
 from dualdeblur.photo import (
     JPEG_QUALITY,
     PHOTO_SUFFIXES,
@@ -292,8 +292,8 @@ def test_icc_profiles(tmp_path):
 def test_icc_description_as_littlecms_reads_it(name):
     prof = ImageCms.ImageCmsProfile(ImageCms.createProfile(name))  # v4 mluc and v2 desc
     expected = ImageCms.getProfileDescription(prof).strip()
-    assert photo._icc_description(prof.tobytes()) == expected
-    assert photo._icc_description(b"junk") == ""
+    assert exif._icc_description(prof.tobytes()) == expected
+    assert exif._icc_description(b"junk") == ""
 
 
 def test_unreadable_icc_profile_is_not_srgb(tmp_path):

@@ -54,9 +54,8 @@ perpendicular to ``d``.)
 
 The fit:
 
-1. SIFT features of the grey photos, each downscaled to at most ``max_side_px``
-   (SIFT is scale invariant: the photos' different scales need no pre-scaling),
-   RootSIFT descriptors, Lowe's ratio test and a mutual nearest-neighbour check;
+1. feature matches (:func:`dualdeblur.solve.correspondences.feature_matches`:
+   SIFT on the photos reduced to at most ``max_side_px``, ratio test, mutual check);
 2. a first rotation ``R0`` from OpenCV's RANSAC similarity (a loose threshold, for the
    parallax), for misplacements too large for a linear model; then RANSAC on the
    across-baseline equation linearised about ``R0`` with the 3 well-identified
@@ -77,25 +76,19 @@ The fit:
    used. (Measured: the bound changes nothing on the sharp benchmark pairs, whose
    nearest parallax is several pixels, and little on blurred ones; it is a guard that
    keeps far scenes from "negative depths".)
-5. dense correspondences: the wide photo is warped into the narrow photo's geometry
-   with the fitted ``H``; OpenCV's DIS optical flow both ways (their mean, where they
-   agree) on a grid of textured pixels gives thousands of matches, refined as in
+5. dense correspondences (:func:`dualdeblur.solve.correspondences.dense_correspondences`:
+   the wide photo warped into the narrow photo's geometry with the fitted ``H``, DIS
+   flow both ways on a grid of textured pixels) give thousands of matches, refined as in
    steps 3-4 together with the feature inliers. The working size starts at
    ``max_side_px`` and shrinks (:data:`DENSE_SCALE_STEP`) while the across-baseline
    rms exceeds :data:`DENSE_RMS_MAX_PX` working pixels: differently blurred photos
    give biased flow at fine scales, the pan is best measured where the blur spans a
    few working pixels. Two passes at the chosen size.
 
-Measured accuracy (``benchmarks/bench_placement.py``, 15 pairs of 1008 x 756 rendered
-from the bundled scenes with a 1 cm parallax, s in [1.8, 2.2], rotations up to 1 deg;
-the largest errors): sharp pairs s 0.003 %, tilt 0.0002 deg, roll 0.002 deg, pan 0.015
-deg, offset 0.2 px; the pan degrades with blur, the others much less (a 9 px line blur
-in both photos: pan 0.05 deg, roll 0.015 deg; 15 px: pan 0.35 deg, roll 0.04 deg, s
-0.1 %; on 2016 x 1512 pairs a 15 px blur, ~30 px at 12 MP: pan 0.05 deg). With the
-feature matches alone (``dense=False``) the pan errors are about 2x (sharp) to 3x
-(15 px blur) larger. A blurred photo's position is defined only up to its blur
-kernel's centroid: a kernel whose centroid is ``c`` px off its centre shifts the fit
-like a rotation of ``c / f``.
+A blurred photo's position is defined only up to its blur kernel's centroid: a
+kernel whose centroid is ``c`` px off its centre shifts the fit like a rotation of
+``c / f``. Measured accuracy: docs/photos.md and docs/experiments/photos.md
+(``benchmarks/bench_placement.py``, ``benchmarks/bench_phone.py``).
 
 The fitted placement is checked (:class:`PlacementError`): enough inliers
 (:data:`MIN_INLIERS`), a focal ratio >= 1 (otherwise the photos are swapped), the
@@ -115,20 +108,25 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from ..colour import grey
+from ._tele_geometry import (
+    _K,
+    _basis,
+    _centre,
+    _homography,
+    _hw,
+    _linear_columns,
+    _residuals,
+    _rotvec_from_q,
+)
+from .correspondences import dense_correspondences, feature_matches, project
 
 __all__ = [
     "COVERAGE_GRID",
-    "DENSE_FB_PX",
     "DENSE_MIN_SIDE_PX",
     "DENSE_PASSES",
     "DENSE_RMS_MAX_PX",
     "DENSE_SCALE_STEP",
-    "DENSE_SIGMA_PX",
-    "DENSE_STEP_PX",
-    "DENSE_TEXTURE_QUANTILE",
     "INLIER_THRESHOLD_PX",
-    "LOWE_RATIO",
-    "MAX_FEATURES",
     "MAX_PARALLAX_SPREAD",
     "MIN_COVERAGE",
     "MIN_DENSE",
@@ -139,7 +137,6 @@ __all__ = [
     "RANSAC_ITERATIONS",
     "RANSAC_THRESHOLD_PX",
     "RATIO_TOLERANCE",
-    "SIFT_CONTRAST",
     "SIMILARITY_THRESHOLD",
     "Placement",
     "PlacementError",
@@ -167,19 +164,6 @@ RATIO_TOLERANCE = 0.25
 #: fall outside the main photo at infinite depth.
 OUTSIDE_TOLERANCE = 0.05
 
-#: Lowe's ratio test: the best descriptor distance over the second best.
-LOWE_RATIO = 0.85
-
-#: Most SIFT features per photo (the strongest are kept).
-MAX_FEATURES = 6000
-
-#: SIFT's contrast threshold (OpenCV's default 0.04): lower, as blurred photos have
-#: little contrast.
-SIFT_CONTRAST = 0.01
-
-#: Rows per block of the descriptor similarities.
-_MATCH_BLOCK = 1024
-
 #: Reprojection threshold of the first similarity, a fraction of the tele photo's
 #: longer side: loose, for the parallax.
 SIMILARITY_THRESHOLD = 0.02
@@ -200,14 +184,9 @@ INLIER_THRESHOLD_PX = 2.0
 #: depth has three times its parallax: typical parallaxes are 1 % of the side).
 MAX_PARALLAX_SPREAD = 0.15
 
-#: Dense refinement (step 5): passes, grid step and Gaussian pre-blur (working
-#: pixels), forward-backward tolerance (working pixels), texture quantile, and the
-#: fewest dense inliers for a pass to count.
+#: Dense refinement (step 5): passes, and the fewest dense inliers for a pass to
+#: count (the correspondences: :mod:`dualdeblur.solve.correspondences`).
 DENSE_PASSES = 2
-DENSE_STEP_PX = 8
-DENSE_SIGMA_PX = 1.0
-DENSE_FB_PX = 1.0
-DENSE_TEXTURE_QUANTILE = 0.3
 MIN_DENSE = 50
 #: The working size of the dense step: from ``max_side_px`` down by this factor
 #: while the rms across-baseline residual of the dense inliers exceeds
@@ -283,40 +262,6 @@ class Placement:
 # --------------------------------------------------------------------------
 
 
-def _hw(shape, name: str) -> tuple[int, int]:
-    """``(H, W)`` of an image shape ``(H, W)`` or ``(H, W, C)``."""
-    try:
-        h, w = int(shape[0]), int(shape[1])
-    except (TypeError, ValueError, IndexError):
-        raise ValueError(f"{name} must be an image shape (H, W[, C]), got {shape!r}") from None
-    if h < 2 or w < 2:
-        raise ValueError(f"{name} must be at least 2 x 2 pixels, got {shape!r}")
-    return h, w
-
-
-def _centre(hw: tuple[int, int]) -> np.ndarray:
-    """The image centre ``((W - 1) / 2, (H - 1) / 2)`` of an ``(H, W)`` image."""
-    return np.array([(hw[1] - 1) / 2.0, (hw[0] - 1) / 2.0])
-
-
-def _K(f: float, hw: tuple[int, int]) -> np.ndarray:
-    c = _centre(hw)
-    return np.array([[f, 0.0, c[0]], [0.0, f, c[1]], [0.0, 0.0, 1.0]])
-
-
-def _homography(s, rotvec, f_w, narrow_hw, wide_hw) -> np.ndarray:
-    """``K_n R K_w^-1`` (wide pixels -> narrow pixels at infinite depth)."""
-    # a copy: scipy's from_rotvec refuses read-only arrays (Placement's are)
-    R = Rotation.from_rotvec(np.array(rotvec, np.float64)).as_matrix()
-    return _K(s * f_w, narrow_hw) @ R @ np.linalg.inv(_K(f_w, wide_hw))
-
-
-def _project(H: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """``pi(H [p, 1])`` of (N, 2) points."""
-    q = pts @ H[:, :2].T + H[:, 2]
-    return q[:, :2] / q[:, 2:3]
-
-
 def placement_homography(placement: Placement, narrow_shape, wide_shape, focal_wide_px):
     """The homography of a placement: wide pixels to narrow pixels at infinite depth.
 
@@ -342,30 +287,6 @@ def placement_homography(placement: Placement, narrow_shape, wide_shape, focal_w
         _hw(narrow_shape, "narrow_shape"),
         _hw(wide_shape, "wide_shape"),
     )
-
-
-def _linear_columns(pts_w, c_w, f_w, d) -> np.ndarray:
-    """(N, 4, 2): the columns of the linearised ``pi(H x_w) - c_n`` in ``(s, s w)``.
-
-    Basis of the rotation: ``a_s = (d_x, d_y, 0)`` (the well-identified tilt),
-    ``a_w = (-d_y, d_x, 0)`` (the weak pan, moving points along ``d``), ``e_z`` (roll);
-    the columns are in the order (scale, tilt, roll, pan).
-    """
-    u = pts_w[:, 0] - c_w[0]
-    v = pts_w[:, 1] - c_w[1]
-    Ax = np.stack([-u * v / f_w, -(f_w + v * v / f_w)], axis=1)
-    Ay = np.stack([f_w + u * u / f_w, u * v / f_w], axis=1)
-    Az = np.stack([-v, u], axis=1)
-    As = d[0] * Ax + d[1] * Ay
-    Aw = -d[1] * Ax + d[0] * Ay
-    return np.stack([np.stack([u, v], axis=1), As, Az, Aw], axis=1)
-
-
-def _rotvec_from_q(q: np.ndarray, d: np.ndarray) -> tuple[float, np.ndarray]:
-    """``(s, rotvec)`` from the linear parameters ``(s, s b, s g, s a)`` (see above)."""
-    s = float(q[0])
-    b, g, a = q[1] / s, q[2] / s, q[3] / s
-    return s, np.array([b * d[0] - a * d[1], b * d[1] + a * d[0], g])
 
 
 # --------------------------------------------------------------------------
@@ -411,188 +332,6 @@ def _generator(rng) -> np.random.Generator:
 
 
 # --------------------------------------------------------------------------
-# Matching
-# --------------------------------------------------------------------------
-
-
-def _reduce(g: np.ndarray, max_side_px: int) -> tuple[np.ndarray, np.ndarray]:
-    """The uint8 grey photo at most ``max_side_px`` on its longer side, and its scale.
-
-    Returns the image and ``(sx, sy)``: full-resolution ``x = (x_small + 0.5) sx - 0.5``
-    (OpenCV's pixel-area alignment of ``resize``).
-    """
-    h, w = g.shape
-    t = min(1.0, max_side_px / max(h, w))
-    if t < 1.0:
-        size = (max(16, round(w * t)), max(16, round(h * t)))
-        g = cv2.resize(g, size, interpolation=cv2.INTER_AREA)
-    u8 = np.round(np.clip(g, 0.0, 1.0) * 255.0).astype(np.uint8)
-    return u8, np.array([w / u8.shape[1], h / u8.shape[0]])
-
-
-def _sift():
-    """OpenCV's SIFT with the precise upscaling of its first octave (OpenCV >= 4.8).
-
-    The default upscaling maps pixel ``x`` to ``2 x + 0.5``, which biases every keypoint
-    by +0.25 px of its image: at ``s = 2`` a 0.25 px across-baseline shift between the
-    photos, a 0.015 deg tilt error (measured).
-    """
-    try:
-        return cv2.SIFT_create(
-            nfeatures=MAX_FEATURES, contrastThreshold=SIFT_CONTRAST, enable_precise_upscale=True
-        )
-    except TypeError:  # an older OpenCV: undo the bias by hand
-        sift = cv2.SIFT_create(nfeatures=MAX_FEATURES, contrastThreshold=SIFT_CONTRAST)
-        return _ShiftedSIFT(sift)
-
-
-class _ShiftedSIFT:
-    """OpenCV's SIFT with its keypoints moved by -0.25 px (see :func:`_sift`)."""
-
-    def __init__(self, sift):
-        self._sift = sift
-
-    def detectAndCompute(self, image, mask):  # noqa: N802 (OpenCV's name)
-        kps, desc = self._sift.detectAndCompute(image, mask)
-        for k in kps:
-            k.pt = (k.pt[0] - 0.25, k.pt[1] - 0.25)
-        return kps, desc
-
-
-def _features(u8: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """SIFT keypoints (N, 2) and RootSIFT descriptors (N, 128) float32."""
-    kps, desc = _sift().detectAndCompute(u8, None)
-    if desc is None or len(kps) == 0:
-        return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
-    pts = np.array([k.pt for k in kps], np.float64)
-    desc = desc.astype(np.float32)
-    desc /= np.maximum(desc.sum(axis=1, keepdims=True), 1e-12)
-    return pts, np.sqrt(desc)
-
-
-def _match(dn: np.ndarray, dw: np.ndarray) -> np.ndarray:
-    """(M, 2) index pairs (narrow, wide): Lowe's ratio test and a mutual nearest-neighbour check.
-
-    RootSIFT descriptors have unit norm: ``|a - b|^2 = 2 - 2 a.b``; the similarities
-    are computed in row blocks (bounded memory), exactly and deterministically.
-    """
-    if len(dn) < 2 or len(dw) < 2:
-        return np.zeros((0, 2), np.intp)
-    n2w = np.empty(len(dn), np.intp)
-    ok = np.zeros(len(dn), bool)
-    col_best = np.full(len(dw), -np.inf, np.float32)
-    col_arg = np.zeros(len(dw), np.intp)
-    for i0 in range(0, len(dn), _MATCH_BLOCK):
-        sim = dn[i0 : i0 + _MATCH_BLOCK] @ dw.T  # (b, Nw)
-        top2 = np.argpartition(-sim, 1, axis=1)[:, :2]
-        s2 = np.take_along_axis(sim, top2, axis=1)
-        first = np.argmax(s2, axis=1)
-        best = top2[np.arange(len(sim)), first]
-        d1 = np.maximum(2.0 - 2.0 * s2.max(axis=1), 0.0)
-        d2 = np.maximum(2.0 - 2.0 * s2.min(axis=1), 0.0)
-        n2w[i0 : i0 + len(sim)] = best
-        ok[i0 : i0 + len(sim)] = d1 < LOWE_RATIO**2 * d2
-        j = np.argmax(sim, axis=0)
-        v = sim[j, np.arange(sim.shape[1])]
-        better = v > col_best
-        col_best[better] = v[better]
-        col_arg[better] = j[better] + i0
-    i = np.flatnonzero(ok)
-    i = i[col_arg[n2w[i]] == i]
-    return np.stack([i, n2w[i]], axis=1)
-
-
-# --------------------------------------------------------------------------
-# Dense correspondences
-# --------------------------------------------------------------------------
-
-
-def _pixel_scale(sx: float, sy: float) -> np.ndarray:
-    """(3, 3): reduced pixels -> full pixels, ``x = (x_r + 0.5) s - 0.5``."""
-    return np.array([[sx, 0.0, (sx - 1) / 2], [0.0, sy, (sy - 1) / 2], [0.0, 0.0, 1.0]])
-
-
-def _resize(g: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """``g`` resized by ``t <= 1`` (pixel areas) and its (3, 3) reduced -> full map."""
-    h, w = g.shape
-    if t < 1.0:
-        g = cv2.resize(
-            g, (max(16, round(w * t)), max(16, round(h * t))), interpolation=cv2.INTER_AREA
-        )
-    return g, _pixel_scale(w / g.shape[1], h / g.shape[0])
-
-
-def _u8(g: np.ndarray) -> np.ndarray:
-    return np.round(np.clip(g, 0.0, 1.0) * 255.0).astype(np.uint8)
-
-
-def _dense_matches(gn, gw, H, s, max_side_px):
-    """Correspondences of a grid of narrow pixels, by optical flow against the warped wide photo.
-
-    The wide photo is warped into the narrow photo's geometry with ``H`` (at the
-    working size: the narrow photo reduced to ``max_side_px``); what is left is the
-    parallax and the error of ``H``, which OpenCV's DIS flow measures both ways.
-    Grid points (every :data:`DENSE_STEP_PX`) with a forward-backward disagreement
-    under :data:`DENSE_FB_PX`, inside the wide photo and on texture (the smaller
-    eigenvalue of the structure tensor above the :data:`DENSE_TEXTURE_QUANTILE` of
-    the image's) are kept.
-
-    Returns
-    -------
-    pts_n, pts_w : (M, 2) float64 ndarray, full-resolution pixels
-    unit : float, narrow pixels at full size
-        A working pixel.
-    """
-    t_n = min(1.0, max_side_px / max(gn.shape))
-    a, Sn = _resize(gn, t_n)
-    b_src, Sw = _resize(gw, min(1.0, s * t_n))
-    Hw = np.linalg.inv(Sn) @ H @ Sw  # reduced wide -> working narrow
-    h, w = a.shape
-    warped = cv2.warpPerspective(
-        b_src, Hw, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0
-    )
-    inside_wide = warped >= 0
-    if not inside_wide.any():
-        return np.zeros((0, 2)), np.zeros((0, 2)), float(Sn[0, 0])
-    # outside the wide photo: a flat grey, and no grid point within a grid step of it
-    warped = np.where(inside_wide, warped, np.float32(warped[inside_wide].mean()))
-    st = DENSE_STEP_PX
-    kernel = np.ones((2 * st + 1, 2 * st + 1), np.uint8)
-    valid = cv2.erode(inside_wide.astype(np.uint8), kernel, borderValue=1) > 0
-    if DENSE_SIGMA_PX > 0:
-        a = cv2.GaussianBlur(a, (0, 0), DENSE_SIGMA_PX)
-        warped = cv2.GaussianBlur(warped, (0, 0), DENSE_SIGMA_PX)
-    dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
-    a8, b8 = _u8(a), _u8(warped)
-    fwd = dis.calc(a8, b8, None)
-    bwd = dis.calc(b8, a8, None)
-    yy, xx = np.mgrid[st // 2 : h : st, st // 2 : w : st]
-    fl = fwd[yy, xx].astype(np.float64)
-    x2, y2 = xx + fl[..., 0], yy + fl[..., 1]
-    back = cv2.remap(bwd, x2.astype(np.float32), y2.astype(np.float32), cv2.INTER_LINEAR)
-    fb = np.hypot(fl[..., 0] + back[..., 0], fl[..., 1] + back[..., 1])
-    gx = cv2.Sobel(a, cv2.CV_32F, 1, 0)
-    gy = cv2.Sobel(a, cv2.CV_32F, 0, 1)
-    k = (2 * st + 1, 2 * st + 1)
-    jxx, jyy, jxy = cv2.blur(gx * gx, k), cv2.blur(gy * gy, k), cv2.blur(gx * gy, k)
-    lam = 0.5 * (jxx + jyy - np.sqrt((jxx - jyy) ** 2 + 4 * jxy * jxy))
-    lam_g = lam[yy, xx]
-    inside = (x2 >= 0) & (x2 <= w - 1) & (y2 >= 0) & (y2 <= h - 1)
-    xi = np.clip(np.round(x2), 0, w - 1).astype(int)
-    yi = np.clip(np.round(y2), 0, h - 1).astype(int)
-    ok = inside & valid[yy, xx] & valid[yi, xi] & (fb < DENSE_FB_PX)
-    if ok.any():
-        ok &= lam_g > max(np.quantile(lam_g[valid[yy, xx]], DENSE_TEXTURE_QUANTILE), 1e-6)
-    pn = np.stack([xx[ok], yy[ok]], axis=1).astype(np.float64)
-    # the mean of the forward and the (negated) backward flow: less biased than either
-    x2, y2 = xx + 0.5 * (fl[..., 0] - back[..., 0]), yy + 0.5 * (fl[..., 1] - back[..., 1])
-    pt = np.stack([x2[ok], y2[ok]], axis=1)
-    pts_n = _project(Sn, pn)
-    pts_w = _project(Sw, _project(np.linalg.inv(Hw), pt))
-    return pts_n, pts_w, float(Sn[0, 0])
-
-
-# --------------------------------------------------------------------------
 # Fit
 # --------------------------------------------------------------------------
 
@@ -623,12 +362,6 @@ def _ransac(cols, t, unit_n, unit_w, gen) -> np.ndarray:
     return q[np.argmin(score)]
 
 
-def _residuals(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d):
-    """Across- and along-baseline residuals ``(y - pi(H x_w)) . (d_perp, d)``, narrow px."""
-    e = pts_n - _project(_homography(s, rotvec, f_w, narrow_hw, wide_hw), pts_w)
-    return e @ np.array([-d[1], d[0]]), e @ d
-
-
 def _select(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d, unit) -> np.ndarray:
     """Inliers: across-baseline residual and parallax window (module docstring, step 3)."""
     r_perp, r_par = _residuals(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d)
@@ -636,11 +369,6 @@ def _select(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d, unit) -> np.nda
     if inl.sum() >= 3:
         inl &= np.abs(r_par - np.median(r_par[inl])) <= MAX_PARALLAX_SPREAD * max(narrow_hw)
     return inl
-
-
-def _basis(d: np.ndarray) -> np.ndarray:
-    """(3, 3) orthonormal columns ``a_s`` (tilt), ``e_z`` (roll), ``a_w`` (the weak pan)."""
-    return np.array([[d[0], 0.0, -d[1]], [d[1], 0.0, d[0]], [0.0, 1.0, 0.0]])
 
 
 def _fit_across(s0, w0, f_w, narrow_hw, wide_hw, pts_n, pts_w, d, unit, pan=None):
@@ -753,7 +481,7 @@ def _dense_pass(gn, gw, s, rotvec, geo, d, side, pts_n, pts_w, sift_unit):
     or None with fewer than :data:`MIN_DENSE` dense inliers.
     """
     H = _homography(s, rotvec, *geo)
-    dn, dw, du = _dense_matches(gn, gw, H, s, side)
+    dn, dw, du = dense_correspondences(gn, gw, H, s, side)
     dinl = _select(s, rotvec, *geo, dn, dw, d, du)
     if dinl.sum() < MIN_DENSE:
         return None
@@ -781,21 +509,14 @@ def _feature_fit(gn, gw, geo, d, max_side_px, gen):
     (full pixels).
     """
     f_w, narrow_hw, wide_hw = geo
-    un8, scale_n = _reduce(gn, max_side_px)
-    uw8, scale_w = _reduce(gw, max_side_px)
-    kn, dn = _features(un8)
-    kw, dw = _features(uw8)
-    pairs = _match(dn, dw)
-    if len(pairs) < MIN_INLIERS:
-        raise _not_same_scene(len(pairs))
-    pts_n = (kn[pairs[:, 0]] + 0.5) * scale_n - 0.5
-    pts_w = (kw[pairs[:, 1]] + 0.5) * scale_w - 0.5
-    unit_n, unit_w = float(scale_n.max()), float(scale_w.max())
+    pts_n, pts_w, unit_n, unit_w = feature_matches(gn, gw, max_side_px)
+    if len(pts_n) < MIN_INLIERS:
+        raise _not_same_scene(len(pts_n))
 
     c_n, c_w = _centre(narrow_hw), _centre(wide_hw)
     R0 = _initial_rotation(pts_n, pts_w, narrow_hw, wide_hw, f_w)
     K_w = _K(f_w, wide_hw)
-    pts_w0 = _project(K_w @ R0 @ np.linalg.inv(K_w), pts_w)
+    pts_w0 = project(K_w @ R0 @ np.linalg.inv(K_w), pts_w)
     d_perp = np.array([-d[1], d[0]])
     cols4 = _linear_columns(pts_w0, c_w, f_w, d) @ d_perp  # (N, 4)
     t = (pts_n - c_n) @ d_perp
@@ -840,7 +561,7 @@ def _check(s, rotvec, geo, guess) -> None:
         )
     (hn, wn), (hw, ww) = narrow_hw, wide_hw
     Hinv = np.linalg.inv(_homography(s, rotvec, *geo))
-    corners = _project(Hinv, np.array([[0.0, 0.0], [wn - 1, 0], [wn - 1, hn - 1], [0, hn - 1]]))
+    corners = project(Hinv, np.array([[0.0, 0.0], [wn - 1, 0], [wn - 1, hn - 1], [0, hn - 1]]))
     out_px = np.maximum(-corners, corners - np.array([ww - 1, hw - 1]))
     if np.max(out_px / (OUTSIDE_TOLERANCE * np.array([ww, hw]))) > 1.0:
         raise PlacementError(
@@ -964,7 +685,7 @@ def fit_placement(
         )
     r_perp, _ = _residuals(s, rotvec, *geo, fit_n, fit_w, d)
     Hinv = np.linalg.inv(_homography(s, rotvec, *geo))
-    offset = _project(Hinv, _centre(gn.shape)[None])[0] - _centre(gw.shape)
+    offset = project(Hinv, _centre(gn.shape)[None])[0] - _centre(gw.shape)
     return Placement(
         focal_ratio=float(s),
         rotation=np.asarray(rotvec, np.float64),

@@ -1,0 +1,78 @@
+"""The geometry of the tele photo in the main photo (:mod:`dualdeblur.solve.placement`).
+
+The infinite-depth homography ``H = K_n R K_w^-1`` of a focal ratio ``s`` and a
+rotation vector, with the principal points at the image centres; its
+linearisation in ``(s, s w)`` about the identity; and the across- and
+along-baseline residuals of correspondences. The maths is in the placement
+module's docstring.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .correspondences import project
+
+
+def _hw(shape, name: str) -> tuple[int, int]:
+    """``(H, W)`` of an image shape ``(H, W)`` or ``(H, W, C)``."""
+    try:
+        h, w = int(shape[0]), int(shape[1])
+    except (TypeError, ValueError, IndexError):
+        raise ValueError(f"{name} must be an image shape (H, W[, C]), got {shape!r}") from None
+    if h < 2 or w < 2:
+        raise ValueError(f"{name} must be at least 2 x 2 pixels, got {shape!r}")
+    return h, w
+
+
+def _centre(hw: tuple[int, int]) -> np.ndarray:
+    """The image centre ``((W - 1) / 2, (H - 1) / 2)`` of an ``(H, W)`` image."""
+    return np.array([(hw[1] - 1) / 2.0, (hw[0] - 1) / 2.0])
+
+
+def _K(f: float, hw: tuple[int, int]) -> np.ndarray:
+    c = _centre(hw)
+    return np.array([[f, 0.0, c[0]], [0.0, f, c[1]], [0.0, 0.0, 1.0]])
+
+
+def _homography(s, rotvec, f_w, narrow_hw, wide_hw) -> np.ndarray:
+    """``K_n R K_w^-1`` (wide pixels -> narrow pixels at infinite depth)."""
+    # a copy: scipy's from_rotvec refuses read-only arrays (Placement's are)
+    R = Rotation.from_rotvec(np.array(rotvec, np.float64)).as_matrix()
+    return _K(s * f_w, narrow_hw) @ R @ np.linalg.inv(_K(f_w, wide_hw))
+
+
+def _linear_columns(pts_w, c_w, f_w, d) -> np.ndarray:
+    """(N, 4, 2): the columns of the linearised ``pi(H x_w) - c_n`` in ``(s, s w)``.
+
+    Basis of the rotation: ``a_s = (d_x, d_y, 0)`` (the well-identified tilt),
+    ``a_w = (-d_y, d_x, 0)`` (the weak pan, moving points along ``d``), ``e_z`` (roll);
+    the columns are in the order (scale, tilt, roll, pan).
+    """
+    u = pts_w[:, 0] - c_w[0]
+    v = pts_w[:, 1] - c_w[1]
+    Ax = np.stack([-u * v / f_w, -(f_w + v * v / f_w)], axis=1)
+    Ay = np.stack([f_w + u * u / f_w, u * v / f_w], axis=1)
+    Az = np.stack([-v, u], axis=1)
+    As = d[0] * Ax + d[1] * Ay
+    Aw = -d[1] * Ax + d[0] * Ay
+    return np.stack([np.stack([u, v], axis=1), As, Az, Aw], axis=1)
+
+
+def _rotvec_from_q(q: np.ndarray, d: np.ndarray) -> tuple[float, np.ndarray]:
+    """``(s, rotvec)`` from the linear parameters ``(s, s b, s g, s a)`` (see above)."""
+    s = float(q[0])
+    b, g, a = q[1] / s, q[2] / s, q[3] / s
+    return s, np.array([b * d[0] - a * d[1], b * d[1] + a * d[0], g])
+
+
+def _residuals(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d):
+    """Across- and along-baseline residuals ``(y - pi(H x_w)) . (d_perp, d)``, narrow px."""
+    e = pts_n - project(_homography(s, rotvec, f_w, narrow_hw, wide_hw), pts_w)
+    return e @ np.array([-d[1], d[0]]), e @ d
+
+
+def _basis(d: np.ndarray) -> np.ndarray:
+    """(3, 3) orthonormal columns ``a_s`` (tilt), ``e_z`` (roll), ``a_w`` (the weak pan)."""
+    return np.array([[d[0], 0.0, -d[1]], [d[1], 0.0, d[0]], [0.0, 1.0, 0.0]])
