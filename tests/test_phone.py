@@ -32,6 +32,18 @@ def phone(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def phone_484(tmp_path_factory):
+    """The same at 484x363: the side is read from the parallax reliably from this size.
+
+    (The right side's across-baseline rms is 1.7-1.9x below the wrong side's at this
+    size, 1.3x at 323x242, about the side threshold ``SIDE_RMS_RATIO``.)
+    """
+    scene = load_scene("layers-coffee")
+    cap = simulate_phone(scene.image, scene.depth, scale=0.12, rng=0)
+    return write_phone_capture(cap, tmp_path_factory.mktemp("phone") / "cap484"), cap
+
+
+@pytest.fixture(scope="module")
 def other_scene(tmp_path_factory):
     scene = load_scene("motorcycle")
     cap = simulate_phone(scene.image, scene.depth, scale=0.08, rng=1)
@@ -56,14 +68,14 @@ def _jpeg(path, image, **exif):
 
 
 # ----------------------------------------------------------------------- the rig
-def test_the_inferred_rig_is_the_true_one(phone):
-    folder, cap = phone
+def test_the_inferred_rig_is_the_true_one(phone_484):
+    folder, cap = phone_484
     inferred = infer_rig(read_photos(folder / "tele.jpg", folder / "main.jpg"))
     rig, true = inferred.rig, cap.rig
     ratio, true_ratio = (r.narrow.focal_px / r.wide.focal_px for r in (rig, true))
     assert ratio == pytest.approx(true_ratio, rel=0.01)
     assert rig.wide.focal_px == pytest.approx(true.wide.focal_px, rel=1e-3)  # EXIF: 26 mm
-    np.testing.assert_allclose(np.degrees(rig.rotation), np.degrees(true.rotation), atol=0.2)
+    np.testing.assert_allclose(np.degrees(rig.rotation), np.degrees(true.rotation), atol=0.1)
     # the tele is 1 cm to the right: the side comes from the photos' parallax
     np.testing.assert_allclose(rig.baseline, true.baseline, atol=1e-3)
     assert rig.narrow.exposure == pytest.approx(true.narrow.exposure, abs=1e-3)
@@ -95,8 +107,8 @@ def test_dualdeblur_rig_writes_the_file_and_refuses_to_overwrite(phone, tmp_path
     assert rc == 2 and re.search(r"rig.toml already exists; .*--force", err)
 
 
-def test_a_baseline_on_the_wrong_side_is_refused_naming_the_flag(phone, tmp_path, capsys):
-    folder, _ = phone
+def test_a_baseline_on_the_wrong_side_is_refused_naming_the_flag(phone_484, tmp_path, capsys):
+    folder, _ = phone_484
     out = tmp_path / "rig.toml"
     argv = ["rig", folder / "tele.jpg", folder / "main.jpg", "-o", out, "--baseline", "-0.01", "0"]
     rc, err = run(argv, capsys)

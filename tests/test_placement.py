@@ -3,8 +3,8 @@
 A pair is rendered from a bundled scene: the wide ("main") view is the scene
 resized to 640 x 480 (26 mm-equivalent focal length), the narrow ("tele") view,
 also 640 x 480, sees it through ``H = K_n R K_w^-1`` (``s = 2``, a rotation of
-0.78 deg about a mixed axis) plus the parallax ``f_n b_x / Z`` along +x of the
-scene's depth (backward mapping with ``cv2.remap``, the depth looked up at the
+0.78 deg about a mixed axis) plus the parallax ``f_n b / Z`` of the scene's depth
+along the baseline ``R (b, 0, 0)`` (the tele lens beside the main lens, turned by ``R``) (backward mapping with ``cv2.remap``, the depth looked up at the
 target's source pixel). Blurred pairs: a 15 px line kernel on both views, in
 different directions.
 
@@ -13,9 +13,10 @@ about y, the weakly identified axis, see the module docstring):
 
 * sharp, with or without parallax: s < 0.01 %, tilt / roll < 0.002 deg, pan
   < 0.025 deg, offset < 0.25 px;
-* 5 px blur: pan < 0.025 deg, roll < 0.006 deg, the rest as sharp;
-* 15 px blur (2.3 % of the image width): s < 0.06 %, tilt < 0.01 deg, roll
-  < 0.05 deg, pan up to 0.4 deg (offset x up to 3.3 px): the pan is not
+* 5 px blur: pan < 0.02 deg, roll < 0.005 deg, the rest as sharp;
+* 15 px blur (2.3 % of the image width) in two directions 90 deg apart (a
+  phone's lenses share one motion; this pair does not): s < 0.06 %, tilt
+  < 0.01 deg, roll < 0.04 deg, pan up to 0.38 deg (offset x up to 3.2 px): the pan is not
   identified to 0.05 deg at that blur, so it is tested to 1 deg and the
   offset's x to the matching 8 px.
 """
@@ -90,10 +91,11 @@ def render(name, rotvec=tuple(ROT), baseline_m=0.0, blur=0, field=1.0):
         return h[..., :2] / h[..., 2:3]
 
     xw = back(grid)
+    along = R[:2, 0] / np.hypot(*R[:2, 0])  # the baseline R (b, 0, 0) in the tele photo
     par = np.zeros(HW)
     for _ in range(3 if baseline_m else 0):
         par = RATIO * F_W * baseline_m / remap(depth, xw, cv2.INTER_NEAREST)
-        xw = back(grid - np.stack([par, np.zeros_like(par)], -1))
+        xw = back(grid - par[..., None] * along)
     narrow = remap(image, xw, cv2.INTER_LINEAR)
     if blur:
         narrow = cv2.filter2D(narrow, -1, _line_kernel(blur, 110.0), borderType=cv2.BORDER_REFLECT)

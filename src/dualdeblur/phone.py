@@ -228,7 +228,7 @@ def _fit_both_sides(pair: PhotoPair, p: np.ndarray, given: bool, f_w: float, gue
     """
     fits = []
     for sign in (1.0, -1.0):
-        d = -sign * p[:2]  # the parallax direction (R ~ I here)
+        d = -sign * p[:2]  # the baseline before the rotation; the fit rotates it
         fits.append(
             fit_placement(
                 pair.tele,

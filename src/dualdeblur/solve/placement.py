@@ -29,7 +29,7 @@ A wide pixel ``x_w`` of depth ``Z`` lands in the narrow photo at::
 ``pi`` the perspective division. ``H``, the homography of the points at infinite depth,
 has 4 unknowns: ``s`` (``f_w`` is known from EXIF; only the ratio matters) and the 3
 components of ``R``. The second term is the **parallax**: along the baseline's image
-direction ``d = (b_x, b_y) / |b|`` (given as ``baseline_direction``), of magnitude
+direction ``d = (b_x, b_y) / |b|`` (``baseline_direction`` rotated by ``R``), of magnitude
 ``f_n |b| / (Z h_3) >= 0`` (for ``b = (b_x, 0, 0)``, ``b_x > 0``: a near point lies further
 right in the narrow photo than ``H`` predicts), unknown per point. So the residual of a
 match ``(x_w, y)`` across the baseline, ``(y - pi(H x_w)) . d_perp``, is free of parallax,
@@ -362,6 +362,19 @@ def _ransac(cols, t, unit_n, unit_w, gen) -> np.ndarray:
     return q[np.argmin(score)]
 
 
+def _parallax_direction(e: np.ndarray, rotvec) -> np.ndarray:
+    """The parallax direction in the tele photo, ``(R (e_x, e_y, 0))_xy`` normalised.
+
+    ``e`` is the baseline's direction before the lenses' rotation (module
+    docstring); the rig's baseline is ``R`` applied to it, so a roll of the tele
+    lens turns the parallax off ``e`` (0.5 degrees of roll put a tenth of a pixel
+    of a near point's parallax across the baseline, which biases the pan).
+    """
+    R = Rotation.from_rotvec(np.array(rotvec, np.float64)).as_matrix()
+    v = R[:2, :2] @ e
+    return v / np.hypot(*v)
+
+
 def _select(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d, unit) -> np.ndarray:
     """Inliers: across-baseline residual and parallax window (module docstring, step 3)."""
     r_perp, r_par = _residuals(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d)
@@ -472,14 +485,18 @@ def _not_same_scene(n: int) -> PlacementError:
     )
 
 
-def _dense_pass(gn, gw, s, rotvec, geo, d, side, pts_n, pts_w, sift_unit):
+def _dense_pass(gn, gw, s, rotvec, geo, e, side, pts_n, pts_w, sift_unit):
     """One dense pass at working size ``side``: matches, inliers, refinement.
+
+    The parallax direction follows the rotation of the pass's start
+    (:func:`_parallax_direction` of ``e``).
 
     The feature matches that are inliers join the dense ones (each weighted by its
     matching pixel). Returns ``(s, rotvec, fit_n, fit_w, n_dense, rms_work)``, the
     last the rms across-baseline residual of the dense inliers in working pixels,
     or None with fewer than :data:`MIN_DENSE` dense inliers.
     """
+    d = _parallax_direction(e, rotvec)
     H = _homography(s, rotvec, *geo)
     dn, dw, du = dense_correspondences(gn, gw, H, s, side)
     dinl = _select(s, rotvec, *geo, dn, dw, d, du)
@@ -501,9 +518,10 @@ def _dense_pass(gn, gw, s, rotvec, geo, d, side, pts_n, pts_w, sift_unit):
     return s, rotvec, cand_n[keep], cand_w[keep], int(keep_d.sum()), rms_work
 
 
-def _feature_fit(gn, gw, geo, d, max_side_px, gen):
+def _feature_fit(gn, gw, geo, e, max_side_px, gen):
     """Steps 1-4 (module docstring) on the feature matches.
 
+    ``e``: the baseline's direction before the rotation (:func:`_parallax_direction`).
     Returns ``(s, rotvec, pts_n, pts_w, inl, unit_n, unit_w)``: the fit, the matches
     (full-resolution pixels), their inliers and the matching pixels of each photo
     (full pixels).
@@ -517,6 +535,7 @@ def _feature_fit(gn, gw, geo, d, max_side_px, gen):
     R0 = _initial_rotation(pts_n, pts_w, narrow_hw, wide_hw, f_w)
     K_w = _K(f_w, wide_hw)
     pts_w0 = project(K_w @ R0 @ np.linalg.inv(K_w), pts_w)
+    d = _parallax_direction(e, Rotation.from_matrix(R0).as_rotvec())
     d_perp = np.array([-d[1], d[0]])
     cols4 = _linear_columns(pts_w0, c_w, f_w, d) @ d_perp  # (N, 4)
     t = (pts_n - c_n) @ d_perp
@@ -533,11 +552,13 @@ def _feature_fit(gn, gw, geo, d, max_side_px, gen):
     rotvec = (Rotation.from_rotvec(delta) * Rotation.from_matrix(R0)).as_rotvec()
 
     for _ in range(2):
+        d = _parallax_direction(e, rotvec)
         unit = max(unit_n, s * unit_w)
         inl = _select(s, rotvec, *geo, pts_n, pts_w, d, unit)
         if inl.sum() < MIN_INLIERS:
             raise _not_same_scene(int(inl.sum()))
         s, rotvec = _refine(s, rotvec, *geo, pts_n[inl], pts_w[inl], d, np.full(inl.sum(), unit))
+    d = _parallax_direction(e, rotvec)
     inl = _select(s, rotvec, *geo, pts_n, pts_w, d, max(unit_n, s * unit_w))
     if inl.sum() < MIN_INLIERS:
         raise _not_same_scene(int(inl.sum()))
@@ -571,12 +592,12 @@ def _check(s, rotvec, geo, guess) -> None:
         )
 
 
-def _dense_fit(gn, gw, s, rotvec, geo, d, max_side_px, pts_n, pts_w, sift_unit):
+def _dense_fit(gn, gw, s, rotvec, geo, e, max_side_px, pts_n, pts_w, sift_unit):
     """Step 5 (module docstring): ``(s, rotvec, fit_n, fit_w, n_dense)`` or None."""
     side = min(max_side_px, max(geo[1]))
     best = None
     while True:
-        res = _dense_pass(gn, gw, s, rotvec, geo, d, side, pts_n, pts_w, sift_unit)
+        res = _dense_pass(gn, gw, s, rotvec, geo, e, side, pts_n, pts_w, sift_unit)
         if res is None:
             break
         best, rms_work = (*res[:5], side), res[5]
@@ -588,7 +609,7 @@ def _dense_fit(gn, gw, s, rotvec, geo, d, max_side_px, pts_n, pts_w, sift_unit):
     if best is None:
         return None
     for _ in range(DENSE_PASSES - 1):
-        res = _dense_pass(gn, gw, best[0], best[1], geo, d, best[5], pts_n, pts_w, sift_unit)
+        res = _dense_pass(gn, gw, best[0], best[1], geo, e, best[5], pts_n, pts_w, sift_unit)
         if res is None:
             break
         best = (*res[:5], best[5])
@@ -618,8 +639,11 @@ def fit_placement(
     focal_ratio_guess : float, optional
         ``f_n / f_w`` from EXIF, when known; it only checks the fit.
     baseline_direction : (2,) float
-        Direction of the baseline in the narrow photo, ``(b_x, b_y)`` of the
-        baseline ``b`` up to scale: the parallax of a near point is along it.
+        Direction ``e = (e_x, e_y)`` of the baseline before the lenses' rotation,
+        up to scale: the baseline is ``b = R (e_x, e_y, 0) |b|`` (for the tele's
+        centre at ``p`` in the main lens's frame, ``e = -p``), so the parallax of a
+        near point is along ``(R e)_xy``, a direction the fit updates with each
+        fitted ``R``.
     max_side_px : int, pixels
         The photos are matched downscaled to at most this longer side (and the dense
         step starts at this size).
@@ -656,7 +680,7 @@ def fit_placement(
         raise ValueError(
             f"baseline_direction must be a non-zero (x, y), got {baseline_direction!r}"
         )
-    d = d / np.hypot(*d)
+    e = d / np.hypot(*d)
     if isinstance(max_side_px, bool) or not isinstance(max_side_px, Integral) or max_side_px < 64:
         raise ValueError(f"max_side_px must be an int >= 64, got {max_side_px!r}")
     gen = _generator(rng)
@@ -664,17 +688,18 @@ def fit_placement(
     geo = (f_w, gn.shape, gw.shape)
 
     s, rotvec, pts_n, pts_w, inl, unit_n, unit_w = _feature_fit(
-        gn, gw, geo, d, int(max_side_px), gen
+        gn, gw, geo, e, int(max_side_px), gen
     )
     _check(s, rotvec, geo, guess)
     fit_n, fit_w, n_dense = pts_n[inl], pts_w[inl], 0
     if dense:
         res = _dense_fit(
-            gn, gw, s, rotvec, geo, d, int(max_side_px), pts_n, pts_w, max(unit_n, s * unit_w)
+            gn, gw, s, rotvec, geo, e, int(max_side_px), pts_n, pts_w, max(unit_n, s * unit_w)
         )
         if res is not None:
             s, rotvec, fit_n, fit_w, n_dense = res
             _check(s, rotvec, geo, guess)
+    d = _parallax_direction(e, rotvec)
     n_inliers = int(_select(s, rotvec, *geo, pts_n, pts_w, d, max(unit_n, s * unit_w)).sum())
     coverage = _coverage(fit_n, gn.shape)
     if coverage < MIN_COVERAGE:
