@@ -4,8 +4,9 @@ A pair is rendered from a bundled scene: the wide ("main") view is the scene
 resized to 640 x 480 (26 mm-equivalent focal length), the narrow ("tele") view,
 also 640 x 480, sees it through ``H = K_n R K_w^-1`` (``s = 2``, a rotation of
 0.78 deg about a mixed axis) plus the parallax ``f_n b / Z`` of the scene's depth
-along the baseline ``R (b, 0, 0)`` (the tele lens beside the main lens, turned by ``R``) (backward mapping with ``cv2.remap``, the depth looked up at the
-target's source pixel). Blurred pairs: a 15 px line kernel on both views, in
+along the baseline ``R (b, 0, 0)``, the tele lens beside the main lens, turned by
+``R`` (backward mapping with ``cv2.remap``, the depth looked up at the target's
+source pixel). Blurred pairs: a 15 px line kernel on both views, in
 different directions.
 
 Measured errors of these pairs (the limits below leave a margin; pan = rotation
