@@ -377,11 +377,6 @@ def rig_toml(inferred: InferredRig) -> str:
     return "\n".join(lines) + "\n" + tomli_w.dumps(inferred.rig.to_dict())
 
 
-SATURATION = False
-CLIP_LEVEL = 0.98
-CLIP_ALL_CHANNELS = False
-
-
 def deblur_photos(
     pair: PhotoPair,
     rig: Rig,
@@ -441,17 +436,7 @@ def deblur_photos(
     decode = {k: linear and pair.infos[k].encoding == "srgb" for k in ("narrow", "wide")}
     src = {"narrow": pair.tele, "wide": pair.main}
     work = {k: srgb_to_linear(v) if decode[k] else v for k, v in src.items()}
-    clipped = None
-    if SATURATION:
-        clipped = {k: src[k] >= CLIP_LEVEL for k in ("narrow", "wide")}
-        if CLIP_ALL_CHANNELS:  # only pixels clipped in every channel (white highlights)
-            clipped = {
-                k: np.broadcast_to(v.all(axis=-1, keepdims=True), v.shape)
-                for k, v in clipped.items()
-            }
-    res = deblur(
-        work["narrow"], work["wide"], rig, settings=settings, progress=progress, clipped=clipped
-    )
+    res = deblur(work["narrow"], work["wide"], rig, settings=settings, progress=progress)
     shown = {
         k: linear_to_srgb(getattr(res, k))
         if decode[k] or pair.infos[k].encoding == "linear"

@@ -105,7 +105,6 @@ def deblur(
     steps: Steps | None = None,
     progress: Callable[[str], None] | None = None,
     check: bool = True,
-    clipped=None,
 ) -> Result:
     """Blind deblurring of a dual-lens pair (DL-BMD).
 
@@ -142,14 +141,6 @@ def deblur(
     steps = steps or DL_BMD
     say = progress or (lambda msg: None)
     images = _check_inputs(narrow, wide, rig)
-    masks = None
-    if clipped is not None:
-        masks = {
-            k: np.broadcast_to(
-                np.asarray(clipped[k], bool).reshape(images[k].shape[:2] + (-1,)), images[k].shape
-            )
-            for k in LENSES
-        }
     check_limits(rig, settings)
     if check and (problems := check_pair(images["narrow"], images["wide"], rig)):
         raise ConsistencyError("; ".join(problems))
@@ -182,7 +173,7 @@ def deblur(
 
     n_levels = settings.n_scales
     for scale_index, scale in zip(range(n_levels, 0, -1), scales, strict=False):
-        state = _start_scale(state, images, rig, scale_index, scale, settings, steps, masks)
+        state = _start_scale(state, images, rig, scale_index, scale, settings, steps)
         step_settings = settings.for_scale(state.scale_index, rig)
         n_iter = settings.iterations_at(state.scale_index)
         for it in range(1, n_iter + 1):
@@ -190,7 +181,7 @@ def deblur(
             state.rgb = last and not final_pass
             run(STAGES, it, n_iter, step_settings)
     if final_pass:  # the MDFs of the working scale, one depth and one RGB latent step
-        state = _start_scale(state, images, rig, 1, 1.0, settings, steps, masks)
+        state = _start_scale(state, images, rig, 1, 1.0, settings, steps)
         state.rgb = True
         final = settings.for_scale(1, rig)
         if settings.final_pass_latent_iter is not None:
@@ -200,7 +191,7 @@ def deblur(
     c = centre_output(state)
     timings["centre"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_start
-    out = {k: np.clip(state.latent[k], 0, 1) for k in LENSES}
+    out = {k: state.latent[k] for k in LENSES}
     for k in LENSES:
         if out[k].ndim == 2:
             out[k] = rgb_start(out[k], images[k])
@@ -224,14 +215,7 @@ def deblur(
 
 
 def _start_scale(
-    prev: State | None,
-    images,
-    rig: Rig,
-    scale_index: int,
-    scale: float,
-    settings,
-    steps,
-    masks=None,
+    prev: State | None, images, rig: Rig, scale_index: int, scale: float, settings, steps
 ) -> State:
     """The state at the start of the scale ``scale``: the previous one's, resized.
 
@@ -249,9 +233,6 @@ def _start_scale(
         blurred=blurred,
         blurred_grey={k: grey(blurred[k]) for k in LENSES},
         bounds=bounds,
-        clipped=None
-        if masks is None
-        else {k: _resize_any(masks[k], rig_s.lens(k)) for k in LENSES},
     )
     if prev is None:
         state = State(
@@ -310,17 +291,6 @@ def _check_inputs(narrow, wide, rig) -> dict[str, np.ndarray]:
             raise ValueError(f"{k} image must be in [0, 1], got [{a.min():.3g}, {a.max():.3g}]")
         out[k] = np.clip(a, 0, 1)
     return out
-
-
-def _resize_any(mask, lens) -> np.ndarray:
-    """A bool mask at ``lens``'s size: True where any source pixel under it is True."""
-    h, w = lens.shape
-    m = mask.astype(np.float32)
-    if m.shape[:2] != (h, w):
-        m = cv2.resize(m, (w, h), interpolation=cv2.INTER_AREA)
-        if m.ndim == 2:
-            m = m[..., None]
-    return m > 0
 
 
 def _resize(img, lens) -> np.ndarray:

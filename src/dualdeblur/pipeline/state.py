@@ -61,10 +61,6 @@ class State:
     depth_misregistration_px : float
         The last depth step's median shift across the baseline, pixels of the
         full-size narrow view (NaN if none ran).
-    clipped : dict of (H, W, 3) bool or None
-        Pixels (per channel) with a clipped contribution at this scale: their
-        measurement is a lower bound of the blur (the hinge of
-        :func:`dualdeblur.pipeline.steps.hinge_target`).
     pool : MapPool
         Warp maps of this scale's operators, recycled between steps.
     info : dict
@@ -85,7 +81,6 @@ class State:
     rgb: bool = False
     depth_confidence: np.ndarray | None = None
     depth_misregistration_px: float = math.nan
-    clipped: PerLens | None = None
     pool: MapPool = field(default_factory=MapPool)
     info: dict = field(default_factory=dict)
 

@@ -180,14 +180,10 @@ class MdfStep:
         mdfs = {}
         for k, other in (("narrow", "wide"), ("wide", "narrow")):
             op = lens_operator(state, k, grid.poses, state.mdf[k], cache=False)
-            target = state.blurred_grey[k]
-            if state.clipped is not None and HINGE_MDF:
-                x = grey(state.latent[k])
-                target = hinge_target(target, op.forward(x), state.clipped[k].any(axis=-1))
             mdfs[k], state.info[f"mdf_{k}"] = estimate_mdf(
                 op,
                 grey(state.latent[k]),
-                target,
+                state.blurred_grey[k],
                 keep_gradients=settings.keep_gradients,
                 prior=mdfs.get(other, state.mdf[other]),
                 alpha=alpha,
@@ -242,56 +238,15 @@ def latent_step(state: State, settings: Settings) -> None:
             cg_iter=settings.latent_cg_iter,
             preconditioner=partial(fourier_preconditioner, lens_op),
         )
-        clipped = None
-        if state.clipped is not None and HINGE_LATENT:
-            clipped = state.clipped[k] if blurred.ndim == 3 else state.clipped[k].any(axis=-1)
         if blurred.ndim == 3 and isinstance(blur, PatchBlur):
             # per-channel TV: the channels are separate problems, and one at a time the
             # solver holds a third of the memory (PatchBlur blurs per channel anyway)
-            channels = [
-                solve(
-                    blurred[..., c],
-                    x0=x0[..., c],
-                    **({} if clipped is None else {"lower_bound": clipped[..., c]}),
-                )
-                for c in range(blurred.shape[2])
-            ]
+            channels = [solve(blurred[..., c], x0=x0[..., c]) for c in range(blurred.shape[2])]
             latent = np.stack(channels, axis=-1)
         else:
-            latent = solve(blurred, x0=x0, **({} if clipped is None else {"lower_bound": clipped}))
-        state.latent[k] = np.clip(latent, 0, 1 if clipped is None else LATENT_CEILING).astype(
-            np.float32
-        )
+            latent = solve(blurred, x0=x0)
+        state.latent[k] = np.clip(latent, 0, 1).astype(np.float32)
         lens_op.release()
-
-
-HINGE_ROUND_ITER = 2
-HINGE_MDF = True
-HINGE_LATENT = True
-LATENT_CEILING = 1.0
-
-
-def hinge_target(blurred, reblur, clipped):
-    """The data target of a clipped measurement: the blurred value, or the reblur above it.
-
-    A clipped pixel only bounds the blur from below (Whyte et al. 2014); with
-    the auxiliary target ``t >= b`` there, ``min_t ||A x - t||^2`` is the
-    one-sided (hinge) term, and its minimiser for the current ``x`` is
-    ``max(b, A x)``.
-    """
-    return np.where(clipped, np.maximum(blurred, reblur), blurred).astype(np.float32)
-
-
-def _solve_hinged(solve, blur, blurred, *, x0, clipped, max_iter):
-    """ADMM in rounds of HINGE_ROUND_ITER iterations, the hinge target renewed each round."""
-    x = np.asarray(x0, np.float32)
-    done = 0
-    while done < max_iter:
-        n = min(HINGE_ROUND_ITER, max_iter - done)
-        target = hinge_target(blurred, blur.forward(np.ascontiguousarray(x)), clipped)
-        x = solve(target, x0=x, max_iter=n)
-        done += n
-    return x
 
 
 def latent_blur(op: LensBlur):

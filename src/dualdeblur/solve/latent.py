@@ -393,7 +393,6 @@ def tv_deblur(
     vectorial: bool = False,
     preconditioner: Callable[[float], Callable[[np.ndarray], np.ndarray]] | None = None,
     callback: Callable[[int, np.ndarray, dict], bool | None] | None = None,
-    lower_bound=None,
 ) -> np.ndarray:
     """TV-regularised non-blind deblurring by ADMM (thesis Eq. 5.18, supplement S2f).
 
@@ -503,7 +502,6 @@ def tv_deblur(
     if not (np.isfinite(cg_tol) and cg_tol > 0):
         raise ValueError(f"cg_tol must be > 0, got {cg_tol}")
 
-    hinge = None if lower_bound is None else np.asarray(lower_bound, bool)
     mtb = np.asarray(op.adjoint(b.astype(np.float32)), dtype=np.float64)
     if mtb.shape != b.shape:
         raise ValueError(
@@ -525,10 +523,6 @@ def tv_deblur(
     u = _project(z, lam / rho, vectorial) if x0 is not None else np.zeros_like(z)
     nx = None  # (M^T M + rho grad^T grad) x, carried from one CG solve to the next
     for k in range(1, int(max_iter) + 1):
-        if hinge is not None:  # the clipped pixels' target: max(b, M L) (a lower bound)
-            ax = np.asarray(op.forward(x.astype(np.float32)), np.float64)
-            t = np.where(hinge, np.maximum(b, ax), b)
-            mtb = np.asarray(op.adjoint(t.astype(np.float32)), dtype=np.float64)
         rhs = mtb + rho * gradient_adjoint(z - u)
         x, n_cg, nx = conjugate_gradient(
             normal,
