@@ -279,29 +279,6 @@ def test_warm_start_from_the_answer_stays():
     assert np.sqrt(np.mean((again - ref) ** 2)) < 0.01
 
 
-def test_carried_admm_state_continues_one_run():
-    """Two calls of 4 iterations with ``carry`` are one call of 8; a restart is not."""
-    rng = np.random.default_rng(23)
-    op = _operator()
-    sharp = _sharp()
-    blurred = op.forward(sharp) + rng.normal(0, 0.005, sharp.shape).astype(np.float32)
-    kw = dict(max_iter=4, tol=1e-12, cg_iter=2)
-    one = tv_deblur(op, blurred, max_iter=8, tol=1e-12, cg_iter=2)
-    carry = {}
-    half = tv_deblur(op, blurred, carry=carry, **kw)
-    assert set(carry) == {"z", "u", "rho"} and carry["z"].shape == (2, *blurred.shape)
-    two = tv_deblur(op, blurred, x0=half, carry=carry, **kw)
-    restarted = tv_deblur(op, blurred, x0=half, **kw)
-    assert np.max(np.abs(two - one)) < 1e-4
-    assert np.max(np.abs(restarted - one)) > 10 * np.max(np.abs(two - one))
-    # a state of another shape is not used
-    rgb = np.repeat(blurred[..., None], 3, axis=2)
-    assert np.array_equal(
-        tv_deblur(op, rgb, carry=carry, **kw), tv_deblur(op, rgb, carry={}, **kw)
-    )
-    assert carry["z"].shape[1:] == rgb.shape
-
-
 def test_tv_deblur_errors():
     op = _operator()
     good = np.zeros((64, 96), np.float32)

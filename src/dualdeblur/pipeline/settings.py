@@ -138,7 +138,6 @@ class Settings:
     max_poses: int | None = 600
     depth_bounds: tuple[float, float] = DEFAULT_DEPTH_BOUNDS
     latent_max_iter: int = 10
-    latent_carry_dual: bool = False
     latent_cg_iter: int = 1
     latent_pose_merge: float = 2.0
     max_blind_pixels: int | None = MAX_BLIND_PIXELS

@@ -61,10 +61,6 @@ class State:
     depth_misregistration_px : float
         The last depth step's median shift across the baseline, pixels of the
         full-size narrow view (NaN if none ran).
-    admm : dict
-        Per lens, the ADMM state of the last latent step at this scale (the
-        ``carry`` of :func:`dualdeblur.solve.latent.tv_deblur`; per channel with
-        the patch-wise blur).
     pool : MapPool
         Warp maps of this scale's operators, recycled between steps.
     info : dict
@@ -85,7 +81,6 @@ class State:
     rgb: bool = False
     depth_confidence: np.ndarray | None = None
     depth_misregistration_px: float = math.nan
-    admm: dict = field(default_factory=dict)
     pool: MapPool = field(default_factory=MapPool)
     info: dict = field(default_factory=dict)
 

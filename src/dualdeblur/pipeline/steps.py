@@ -214,10 +214,7 @@ def latent_step(state: State, settings: Settings) -> None:
     or the patch-wise blur when the warp maps would not fit in memory),
     CG preconditioned by the blur's mean power spectrum
     (:func:`dualdeblur.solve.latent.fourier_preconditioner`), and the MDF's
-    poses merged in cells of ``latent_pose_merge`` lattice steps. Within a scale
-    each step continues the lens's ADMM run of the step before (its splitting
-    and dual variables, ``state.admm``), with the new MDF and depth in the
-    operator.
+    poses merged in cells of ``latent_pose_merge`` lattice steps.
     """
     for k in LENSES:
         blurred = state.blurred[k] if state.rgb else state.blurred_grey[k]
@@ -241,22 +238,13 @@ def latent_step(state: State, settings: Settings) -> None:
             cg_iter=settings.latent_cg_iter,
             preconditioner=partial(fourier_preconditioner, lens_op),
         )
-        # the ADMM goes on from the lens's previous latent step of this scale
-        carry = state.admm.setdefault(k, {}) if settings.latent_carry_dual else None
         if blurred.ndim == 3 and isinstance(blur, PatchBlur):
             # per-channel TV: the channels are separate problems, and one at a time the
             # solver holds a third of the memory (PatchBlur blurs per channel anyway)
-            channels = [
-                solve(
-                    blurred[..., c],
-                    x0=x0[..., c],
-                    carry=None if carry is None else carry.setdefault(c, {}),
-                )
-                for c in range(blurred.shape[2])
-            ]
+            channels = [solve(blurred[..., c], x0=x0[..., c]) for c in range(blurred.shape[2])]
             latent = np.stack(channels, axis=-1)
         else:
-            latent = solve(blurred, x0=x0, carry=carry)
+            latent = solve(blurred, x0=x0)
         state.latent[k] = np.clip(latent, 0, 1).astype(np.float32)
         lens_op.release()
 

@@ -393,7 +393,6 @@ def tv_deblur(
     vectorial: bool = False,
     preconditioner: Callable[[float], Callable[[np.ndarray], np.ndarray]] | None = None,
     callback: Callable[[int, np.ndarray, dict], bool | None] | None = None,
-    carry: dict | None = None,
 ) -> np.ndarray:
     """TV-regularised non-blind deblurring by ADMM (thesis Eq. 5.18, supplement S2f).
 
@@ -441,14 +440,6 @@ def tv_deblur(
         ``latent`` the current float64 estimate (do not modify) and ``info`` a
         dict with ``primal_residual``, ``dual_residual``, ``eps_primal``,
         ``eps_dual``, ``cg_iterations``. Returning True stops the solver.
-    carry : dict, optional
-        ADMM state carried from one call to the next: when it holds ``z``, ``u``
-        and ``rho`` of a previous call on images of this shape, the solver starts
-        from them (``u`` rescaled to this call's ``rho``) instead of from
-        ``grad x0``; on return it holds this call's. A sequence of related solves
-        (the blind loop's latent steps, each with a new blur) then continues one
-        ADMM run rather than restarting it (restarts lose accuracy: the duals
-        carry much of the solution).
 
     Returns
     -------
@@ -481,7 +472,7 @@ def tv_deblur(
     ``r = ||grad L - z||``, dual residual ``s = rho ||grad^T (z - z_prev)||``;
     stop when ``r <= tol * max(||grad L||, ||z||)`` and
     ``s <= tol * rho ||grad^T u||``, or after `max_iter` iterations. Start:
-    ``L = x0``, ``z = grad x0``, ``u = 0`` (or ``carry``'s ``z``, ``u``).
+    ``L = x0``, ``z = grad x0``, ``u = 0``.
 
     Each ADMM iteration costs up to ``cg_iter`` forward/adjoint pairs: the
     normal operator applied to ``L`` is carried from one CG solve to the next
@@ -530,9 +521,6 @@ def tv_deblur(
     apply_p = None if preconditioner is None else preconditioner(rho)
     z = gradient(x.astype(np.float32))
     u = _project(z, lam / rho, vectorial) if x0 is not None else np.zeros_like(z)
-    if carry is not None and carry.get("z") is not None and carry["z"].shape == z.shape:
-        z = carry["z"]
-        u = carry["u"] * (carry["rho"] / rho)
     nx = None  # (M^T M + rho grad^T grad) x, carried from one CG solve to the next
     for k in range(1, int(max_iter) + 1):
         rhs = mtb + rho * gradient_adjoint(z - u)
@@ -567,8 +555,6 @@ def tv_deblur(
                 break
         if r <= eps_pri and s <= eps_dual:
             break
-    if carry is not None:
-        carry.update(z=z, u=u, rho=rho)
     return x.astype(np.float32)
 
 
