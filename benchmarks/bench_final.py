@@ -5,7 +5,9 @@ scene simulated as narrow-wide (``make_capture``, ``--seeds``, ``--size``,
 ``--blur-px``; enlarged when the view needs it). Each lens's blurred view
 (grey and/or RGB) is deblurred with the true depth, poses and MDF through
 the pipeline's operator (``WarpAdjoint``: exact blur, fast adjoint; ``--exact``
-uses the exact adjoint instead) by
+uses the exact adjoint instead; ``--trajectory`` takes the simulator's own
+trajectory samples as the poses instead of the MDF gridded on the pose
+lattice, so the oracle's model is the simulator's exactly) by
 
 * ``tv20``: ``tv_deblur(op, b, tv_weight=TV_WEIGHT, max_iter=20)`` (the
   harness oracle's call);
@@ -125,9 +127,11 @@ def oracle(args, table) -> None:
             )
             t = cap.truth
             for k in args.lenses:
-                exact = LensBlur.from_rig(
-                    cap.rig, k, getattr(t, f"depth_{k}"), t.poses, getattr(t, f"mdf_{k}")
-                )
+                if args.trajectory:  # the simulator's own poses: no gridding error
+                    poses, weights = t.trajectory.poses_in(cap.rig.lens(k).exposure)
+                else:
+                    poses, weights = t.poses, getattr(t, f"mdf_{k}")
+                exact = LensBlur.from_rig(cap.rig, k, getattr(t, f"depth_{k}"), poses, weights)
                 op = exact if args.exact else WarpAdjoint(exact)
                 for colour in args.colour:
                     conv = grey if colour == "grey" else (lambda a: a)
@@ -197,6 +201,11 @@ def main(argv=None) -> int:
     p.add_argument("--tol", type=float, default=None)
     p.add_argument("--no-tv", action="store_true")
     p.add_argument("--exact", action="store_true")
+    p.add_argument(
+        "--trajectory",
+        action="store_true",
+        help="oracle blur from the simulator's trajectory samples instead of the gridded MDF",
+    )
     p.add_argument("--uniform", action="store_true")
     p.add_argument("--no-irls", action="store_true")
     args = p.parse_args(argv)

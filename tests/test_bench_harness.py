@@ -380,3 +380,19 @@ def test_true_depth_oracle_holds_the_true_depth_and_cor(capture):
     for z, zt in ((est.depth_narrow, t.depth_narrow), (est.depth_wide, t.depth_wide)):
         # the truth, moved only by the final centring / registration (a few pixels)
         assert np.median(np.abs(z - zt) / zt) < 0.01
+
+
+def test_the_oracle_deblurs_with_the_simulators_own_blur(scene):
+    """The default motion is the truth's trajectory: better than the gridded MDF."""
+    from dualdeblur.bench.harness import nonblind_deblur
+
+    cap = make_capture(scene, config="narrow-wide", seed=3, size=QUICK_SIZE, noise=0.0)
+    t = cap.truth
+    sharp = t.narrow[8:-8, 8:-8]
+    exact = nonblind_deblur(cap, "narrow", max_iter=QUICK_NONBLIND_MAX_ITER)
+    gridded = nonblind_deblur(
+        cap, "narrow", poses=t.poses, mdf=t.mdf_narrow, max_iter=QUICK_NONBLIND_MAX_ITER
+    )
+    assert psnr(exact[8:-8, 8:-8], sharp) > psnr(gridded[8:-8, 8:-8], sharp) + 1.0
+    with pytest.raises(ValueError, match="give both poses and mdf, or neither"):
+        nonblind_deblur(cap, "narrow", poses=t.poses)

@@ -14,8 +14,10 @@ evaluation (DESIGN.md §3, "Baselines"):
     (:func:`dualdeblur.solve.natural.hyper_laplacian_deblur`, its default
     weight and exponent, RGB, exact adjoint, Fourier-preconditioned CG, at
     most :data:`ORACLE_MAX_ITER` iterations per penalty) with the **true**
-    MDF (on the truth's pose grid), depth and COR; depth from the deblurred
-    pair.
+    blur: the simulator's own trajectory samples in the lens's window as the
+    poses (not the MDF gridded on the pose lattice, whose trilinear splat is a
+    blurrier kernel than the simulator's), the true depth and COR; depth from
+    the deblurred pair.
 ``"homography"``
     The normal-camera method: DL-BMD's driver with the homography model
     (:data:`dualdeblur.pipeline.HOMOGRAPHY`: no depth, ``l_b = l_c = 0``, no DL
@@ -200,7 +202,10 @@ def nonblind_deblur(
     depth : (H, W) float32 metres, optional
         Default the lens's true depth.
     poses : (N, 3) radians, optional; mdf : (N,), optional
-        Default the true MDF on the truth's pose grid.
+        Default the true motion: the truth's trajectory samples in the lens's
+        exposure window with their time weights
+        (:meth:`dualdeblur.trajectory.Trajectory.poses_in`, the simulator's own
+        blur). Give both or neither.
     weight : float
         Prior weight for images in [0, 1] (default :data:`HL_WEIGHT`).
     max_iter : int
@@ -224,8 +229,10 @@ def nonblind_deblur(
     t = _truth(capture)
     rig = capture.rig if cor is None else capture.rig.with_cor(cor)
     depth = getattr(t, f"depth_{which}") if depth is None else depth
-    poses = t.poses if poses is None else poses
-    mdf = getattr(t, f"mdf_{which}") if mdf is None else mdf
+    if (poses is None) != (mdf is None):
+        raise ValueError("give both poses and mdf, or neither (the true motion)")
+    if poses is None:
+        poses, mdf = t.trajectory.poses_in(rig.lens(which).exposure)
     op = LensBlur.from_rig(rig, which, depth, poses, mdf, cache_maps=True)
     b = getattr(capture, which) if blurred is None else blurred
     x = hyper_laplacian_deblur(

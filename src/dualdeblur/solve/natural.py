@@ -60,12 +60,13 @@ __all__ = [
 ]
 
 #: Weight of ``sum |grad L|^p`` for images in [0, 1] with the data term
-#: ``1/2 ||M L - B||^2``. Measured on the non-blind oracle of
-#: ``benchmarks/bench_final.py`` (true depth, poses and MDF, the pipeline's
-#: ``WarpAdjoint`` operator; motorcycle 15 px and layers-coffee 30 px,
-#: 370x250, grey): it beats ``tv_deblur`` at :data:`~dualdeblur.solve.latent.TV_WEIGHT`
-#: there. On an exact uniform blur with noise 1/255 a weaker weight (5e-4) is better.
-HL_WEIGHT = 2e-3
+#: ``1/2 ||M L - B||^2``, for noise of about 1/255. Measured with
+#: ``benchmarks/bench_final.py`` (docs/experiments/latent.md) over 5e-5 to 2e-3
+#: on exact blurs: a uniform shake kernel of real textures (best here) and the
+#: simulator's own spatially varying blur (true trajectory, depth and COR; a
+#: weaker weight is slightly better there). A blur model with errors above the
+#: noise (e.g. an MDF gridded on the pose lattice) needs a stronger weight.
+HL_WEIGHT = 2.5e-4
 
 #: Exponent ``p`` of the prior, measured on the same captures over 0.67-1: with
 #: the continuation below, ``p = 1`` (anisotropic TV) gave the best images; the
