@@ -29,7 +29,7 @@ Usage::
         [--seed 0 1] [--matcher sgbm flow] [--flow dis] [--dis-min-size 256]
         [--scale 1.0] [--repeat 1] [--median-px 5] [--json rows.json]
         [--matcher opencv-sgbm --baseline-block 5]
-    python benchmarks/bench_depth.py --boundary-ceiling
+    python benchmarks/bench_depth.py --boundary-ceiling [--scale 2]
 """
 
 from __future__ import annotations
@@ -61,18 +61,25 @@ CONFIGS = ("narrow-wide", "narrow-narrow", "wide-wide")
 BASELINE = "opencv-sgbm"
 
 
-def boundary_ceiling(config: str = "narrow-narrow") -> None:
+def boundary_ceiling(config: str = "narrow-narrow", scale: float = 1.0) -> None:
     """Print what one-pixel boundary errors cost in depth PSNR, from the truth alone.
 
-    Per scene (370x250, seed 0): every depth boundary moved one pixel towards
-    the background (a 3x3 erosion of the true depth), all else exact; and on
-    the boundary pixels (3x3 depth range over 5 %) a random side each.
+    Per scene (370x250 times ``scale``, seed 0): every depth boundary moved one
+    pixel towards the background (a 3x3 erosion of the true depth), all else
+    exact; and on the boundary pixels (3x3 depth range over 5 %) a random side
+    each.
     """
     rng = np.random.default_rng(0)
     kernel = np.ones((3, 3), np.uint8)
     for name in SCENES:
         sc = load_scene(name)
-        cap = simulate(sc.image, sc.depth, config=config, rng=0, noise=0)
+        img, dep = sc.image, sc.depth
+        if scale != 1.0:
+            h, w = dep.shape
+            size = (round(w * scale), round(h * scale))
+            img = cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+            dep = cv2.resize(dep, size, interpolation=cv2.INTER_NEAREST)
+        cap = simulate(img, dep, config=config, rng=0, noise=0)
         z = cap.truth.depth_narrow.astype(np.float32)
         ok = ~cap.truth.masks["disoccluded_narrow"]
         lo, hi = cv2.erode(z, kernel), cv2.dilate(z, kernel)
@@ -144,7 +151,7 @@ def main(argv=None):
     )
     args = ap.parse_args(argv)
     if args.boundary_ceiling:
-        boundary_ceiling()
+        boundary_ceiling(scale=args.scale)
         return
     flow = args.flow
     if args.dis_min_size != DIS_MIN_SIZE_PX:
