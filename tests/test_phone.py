@@ -206,6 +206,24 @@ def test_photos_without_exif_name_the_flags(phone, tmp_path, capsys):
     assert "no sub-second capture times: the two exposures are taken to start together" in err
 
 
+def test_the_focal_length_from_focal_length_and_the_sensor_pixel_density(phone, tmp_path):
+    """No FocalLengthIn35mmFilm: FocalLength x FocalPlaneXResolution gives the pixels."""
+    folder, cap = phone
+    exif = dict(exposure_s=1 / 25, datetime_original="2026:01:01 12:00:00")
+    photos = {}
+    for name, lens, mm in (("tele", cap.rig.narrow, 6.0), ("main", cap.rig.wide, 4.3)):
+        img = read_photo(folder / f"{name}.jpg")[0]
+        density = lens.focal_px / mm  # pixels per mm of the sensor
+        photos[name] = _jpeg(
+            tmp_path / f"{name}.jpg", img, focal_mm=mm, focal_plane_px_per_mm=density, **exif
+        )
+    inferred = infer_rig(read_photos(photos["tele"], photos["main"]))
+    assert inferred.rig.wide.focal_px == pytest.approx(cap.rig.wide.focal_px, rel=1e-3)
+    source = inferred.sources["wide.focal_px"]
+    assert source == "EXIF FocalLength 4.3 mm x FocalPlaneXResolution of main.jpg"
+    assert "EXIF focal ratio" in inferred.sources["narrow.focal_px"]  # the tele's, a check
+
+
 def test_photos_of_wildly_different_exposure_are_refused(phone, tmp_path, capsys):
     folder, _ = phone
     tele, info = read_photo(folder / "tele.jpg")

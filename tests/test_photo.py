@@ -123,6 +123,23 @@ def test_read_jpeg_every_field(tmp_path):
     assert "exif=" not in repr(info) and "icc_profile=" not in repr(info)
 
 
+@pytest.mark.parametrize(
+    "unit, expected",
+    [(None, 4000 / 25.4), (2, 4000 / 25.4), (3, 400.0), (4, 4000.0), (5, 4e6), (7, None)],
+)
+def test_focal_plane_resolution_in_pixels_per_mm(tmp_path, unit, expected):
+    extra = {0xA20E: IFDRational(4000, 1)}  # FocalPlaneXResolution
+    if unit is not None:
+        extra[0xA210] = unit  # FocalPlaneResolutionUnit: 2 in, 3 cm, 4 mm, 5 um
+    _, info = read_photo(_jpeg(tmp_path / "a.jpg", exif=_exif(extra=extra)))
+    if expected is None:  # an unknown unit: not used
+        assert info.focal_plane_px_per_mm is None
+    else:
+        assert info.focal_plane_px_per_mm == pytest.approx(expected)
+    _, plain = read_photo(_jpeg(tmp_path / "b.jpg", exif=_exif()))
+    assert plain.focal_plane_px_per_mm is None
+
+
 def test_timestamps_of_two_photos_a_quarter_second_apart(tmp_path):
     a = _jpeg(tmp_path / "a.jpg", exif=_exif(when="2024:05:06 07:08:09", subsec="875"))
     b = _jpeg(tmp_path / "b.jpg", exif=_exif(when="2024:05:06 07:08:10", subsec="125"))
@@ -556,6 +573,7 @@ def test_exif_block_round_trips_through_write_and_read(tmp_path):
         model="SM-G965F",
         focal_mm=4.3,
         focal_mm35=52.4,  # stored as a whole number of mm
+        focal_plane_px_per_mm=714.286,
         exposure_s=1 / 25,
         datetime_original="2026:01:01 12:00:00",
         subsec="020",
@@ -570,6 +588,7 @@ def test_exif_block_round_trips_through_write_and_read(tmp_path):
     assert (info.make, info.model, info.orientation) == ("samsung", "SM-G965F", 1)
     assert info.focal_mm == pytest.approx(4.3)
     assert info.focal_mm35 == 52.0
+    assert info.focal_plane_px_per_mm == pytest.approx(714.286)
     assert info.exposure_s == pytest.approx(0.04)
     assert info.has_subsec
     start = datetime(2026, 1, 1, 12, 0, 0, tzinfo=UTC).timestamp()

@@ -37,6 +37,9 @@ _EXIF_IFD, _GPS_IFD, _INTEROP_IFD, _MAKER_NOTE = 0x8769, 0x8825, 0xA005, 0x927C
 _EXPOSURE_TIME, _FOCAL_LENGTH, _FOCAL_35MM = 0x829A, 0x920A, 0xA405
 _DATETIME_ORIGINAL, _SUBSEC_ORIGINAL = 0x9003, 0x9291
 _PIXEL_X, _PIXEL_Y = 0xA002, 0xA003
+_FOCAL_PLANE_X, _FOCAL_PLANE_UNIT = 0xA20E, 0xA210
+#: FocalPlaneResolutionUnit codes -> millimetres (EXIF 2.3; 2, inches, is the default)
+_UNIT_MM = {2: 25.4, 3: 10.0, 4: 1.0, 5: 0.001}
 # IFD0 tags carried over when the EXIF block is rebuilt (TIFF, RAW): not the TIFF layout tags
 _CARRIED_IFD0 = (_MAKE, _MODEL, _ORIENTATION, 0x010E, 0x0131, 0x0132, 0x013B, 0x8298)
 
@@ -69,6 +72,7 @@ def read_metadata(im: Image.Image | None, *, rebuild_exif: bool) -> dict:
         "orientation": orientation if orientation in range(1, 9) else 1,
         "focal_mm": _positive(tag(_FOCAL_LENGTH)),
         "focal_mm35": _positive(tag(_FOCAL_35MM)),
+        "focal_plane_px_per_mm": _focal_plane(tag(_FOCAL_PLANE_X), tag(_FOCAL_PLANE_UNIT)),
         "exposure_s": _positive(tag(_EXPOSURE_TIME)),
         "timestamp_s": timestamp,
         "has_subsec": subsec is not None,
@@ -78,6 +82,16 @@ def read_metadata(im: Image.Image | None, *, rebuild_exif: bool) -> dict:
         "exif": block,
         "icc_profile": icc,
     }
+
+
+def _focal_plane(resolution, unit) -> float | None:
+    """Pixels per millimetre on the sensor from FocalPlaneXResolution and its unit."""
+    res = _positive(resolution)
+    code = _int_or_none(unit)
+    unit_mm = _UNIT_MM.get(2 if code is None else code)
+    if res is None or unit_mm is None:
+        return None
+    return res / unit_mm
 
 
 def _rebuilt_exif(exif: Image.Exif, ifd0: dict, sub: dict) -> bytes | None:
@@ -212,6 +226,7 @@ def exif_block(
     model: str | None = None,
     focal_mm: float | None = None,
     focal_mm35: float | None = None,
+    focal_plane_px_per_mm: float | None = None,
     exposure_s: float | None = None,
     datetime_original: str | None = None,
     subsec: str | None = None,
@@ -234,6 +249,9 @@ def exif_block(
         rational to 1/1000 mm.
     focal_mm35 : float, optional
         FocalLengthIn35mmFilm, millimetres (> 0), stored as a whole number (rounded).
+    focal_plane_px_per_mm : float, optional
+        FocalPlaneXResolution, pixels per millimetre on the sensor (> 0), stored
+        as a rational to 1/1000 with FocalPlaneResolutionUnit 4 (mm).
     exposure_s : float, optional
         ExposureTime, seconds (> 0), stored as a rational: ``1/25`` for 0.04.
     datetime_original : str, optional
@@ -295,6 +313,9 @@ def exif_block(
         if not 1 <= mm <= 65535:
             raise ValueError(f"exif_block: focal_mm35 must be in 1..65535 mm, got {focal_mm35!r}")
         sub[_FOCAL_35MM] = mm
+    if focal_plane_px_per_mm is not None:
+        sub[_FOCAL_PLANE_X] = rational("focal_plane_px_per_mm", focal_plane_px_per_mm, 1000)
+        sub[_FOCAL_PLANE_UNIT] = 4
     if datetime_original is not None:
         if (
             not isinstance(datetime_original, str)

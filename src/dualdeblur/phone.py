@@ -44,7 +44,7 @@ import numpy as np
 import tomli_w
 from scipy.spatial.transform import Rotation
 
-from .camera import Lens, Rig, RigError, focal_px_from_mm35
+from .camera import Lens, Rig, RigError, focal_px_from_mm35, mm35_from_focal_px
 from .colour import linear_to_srgb, srgb_to_linear
 from .io import prepare_output
 from .photo import PhotoInfo, read_photo
@@ -153,15 +153,33 @@ def _pair_of(value, flag: str):
     return (a, b)
 
 
-def _main_focal_mm35(info: PhotoInfo, given) -> tuple[float, str]:
+def _focal_mm35(info: PhotoInfo, given) -> tuple[float | None, str]:
+    """A photo's 35 mm-equivalent focal length and its source, or ``(None, "")``.
+
+    From the flag, else EXIF FocalLengthIn35mmFilm, else EXIF FocalLength times
+    the sensor's pixel density (FocalPlaneXResolution: the focal length in
+    pixels, for a photo at the camera's resolution).
+    """
     if given is not None:
         return float(given), "--focal-mm35"
     if info.focal_mm35:
         return float(info.focal_mm35), f"EXIF FocalLengthIn35mmFilm of {info.path.name}"
+    if info.focal_mm and info.focal_plane_px_per_mm:
+        f_px = info.focal_mm * info.focal_plane_px_per_mm
+        return mm35_from_focal_px(f_px, info.width, info.height), (
+            f"EXIF FocalLength {info.focal_mm:g} mm x FocalPlaneXResolution of {info.path.name}"
+        )
+    return None, ""
+
+
+def _main_focal_mm35(info: PhotoInfo, given) -> tuple[float, str]:
+    mm35, source = _focal_mm35(info, given)
+    if mm35 is not None:
+        return mm35, source
     raise RigError(
         f"{info.path}: no 35 mm-equivalent focal length in its EXIF "
-        "(FocalLengthIn35mmFilm); give it with --focal-mm35 TELE MAIN (mm), or a rig "
-        "file with --rig"
+        "(FocalLengthIn35mmFilm, or FocalLength with FocalPlaneXResolution); give it with "
+        "--focal-mm35 TELE MAIN (mm), or a rig file with --rig"
     )
 
 
@@ -336,7 +354,7 @@ def infer_rig(
     main_mm35, sources["wide.focal_px"] = _main_focal_mm35(mi, m_mm)
     hw_main = pair.main.shape[:2]
     f_w = focal_px_from_mm35(main_mm35, hw_main[1], hw_main[0])
-    tele_mm35 = float(t_mm) if t_mm is not None else ti.focal_mm35
+    tele_mm35, _ = _focal_mm35(ti, t_mm)
     guess = None
     if tele_mm35:
         hw_t = pair.tele.shape[:2]

@@ -97,6 +97,10 @@ class PhotoInfo:
         EXIF FocalLength, millimetres.
     focal_mm35 : float or None
         EXIF FocalLengthIn35mmFilm, millimetres (35 mm-equivalent).
+    focal_plane_px_per_mm : float or None
+        EXIF FocalPlaneXResolution in pixels per millimetre of the sensor (its
+        FocalPlaneResolutionUnit applied): with ``focal_mm``, the focal length in
+        pixels of a photo at the camera's own resolution.
     exposure_s : float or None
         EXIF ExposureTime, seconds.
     timestamp_s : float or None
@@ -134,6 +138,7 @@ class PhotoInfo:
     icc_description: str | None
     exif: bytes | None = field(default=None, repr=False)
     icc_profile: bytes | None = field(default=None, repr=False)
+    focal_plane_px_per_mm: float | None = None
 
     @property
     def is_srgb(self) -> bool:

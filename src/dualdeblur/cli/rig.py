@@ -35,8 +35,9 @@ def add_photo_arguments(parser) -> None:
         type=float,
         nargs=2,
         metavar=("TELE", "MAIN"),
-        help="35 mm-equivalent focal lengths, mm, for photos without EXIF "
-        "FocalLengthIn35mmFilm (the tele's only checks the focal ratio fitted to the photos)",
+        help="35 mm-equivalent focal lengths, mm, for photos whose EXIF has neither "
+        "FocalLengthIn35mmFilm nor FocalLength with FocalPlaneXResolution (the tele's only "
+        "checks the focal ratio fitted to the photos)",
     )
     g.add_argument(
         "--exposure",
