@@ -35,7 +35,7 @@ Usage::
         [--seeds 0,1] [--size 370x250] [--blur-px 15] [--lenses narrow,wide]
         [--colour grey,rgb] [--weights 1e-3,2e-3,5e-3] [--exponents 0.5,0.67,0.8]
         [--beta-start B] [--beta-max B] [--inner-iter N] [--cg-iter N] [--tol T]
-        [--no-tv] [--exact] [--uniform [--no-irls]]
+        [--no-tv] [--exact] [--trajectory] [--noise SIGMA] [--uniform [--no-irls]]
 """
 
 from __future__ import annotations
@@ -123,7 +123,12 @@ def oracle(args, table) -> None:
     for scene in args.scenes:
         for seed in args.seeds:
             cap = make_capture(
-                load_scene(scene), seed=seed, size=args.size, blur_px=args.blur_px, enlarge=True
+                load_scene(scene),
+                seed=seed,
+                size=args.size,
+                blur_px=args.blur_px,
+                enlarge=True,
+                noise=args.noise,
             )
             t = cap.truth
             for k in args.lenses:
@@ -201,6 +206,9 @@ def main(argv=None) -> int:
     p.add_argument("--tol", type=float, default=None)
     p.add_argument("--no-tv", action="store_true")
     p.add_argument("--exact", action="store_true")
+    p.add_argument(
+        "--noise", type=float, default=None, help="capture noise, grey levels (default 1)"
+    )
     p.add_argument(
         "--trajectory",
         action="store_true",

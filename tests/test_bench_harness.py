@@ -396,3 +396,22 @@ def test_the_oracle_deblurs_with_the_simulators_own_blur(scene):
     assert psnr(exact[8:-8, 8:-8], sharp) > psnr(gridded[8:-8, 8:-8], sharp) + 1.0
     with pytest.raises(ValueError, match="give both poses and mdf, or neither"):
         nonblind_deblur(cap, "narrow", poses=t.poses)
+
+
+def test_the_oracle_weight_follows_the_noise(scene):
+    from dualdeblur.bench.harness import (
+        ORACLE_NOISE_FLOOR,
+        nonblind_deblur,
+        oracle_weight,
+    )
+    from dualdeblur.solve.natural import HL_WEIGHT
+
+    assert oracle_weight(1.0) == pytest.approx(HL_WEIGHT)
+    assert oracle_weight(4.0) == pytest.approx(8 * HL_WEIGHT)
+    assert oracle_weight(0.0) == pytest.approx(oracle_weight(ORACLE_NOISE_FLOOR))
+    cap = make_capture(scene, config="narrow-wide", seed=3, size=QUICK_SIZE, noise=5.0)
+    sharp = cap.truth.narrow[8:-8, 8:-8]
+    kw = dict(max_iter=QUICK_NONBLIND_MAX_ITER)
+    noisy = nonblind_deblur(cap, "narrow", weight=HL_WEIGHT, **kw)
+    default = nonblind_deblur(cap, "narrow", **kw)
+    assert psnr(default[8:-8, 8:-8], sharp) > psnr(noisy[8:-8, 8:-8], sharp) + 1.0

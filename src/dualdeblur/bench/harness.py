@@ -11,9 +11,10 @@ evaluation (DESIGN.md §3, "Baselines"):
     (:func:`dualdeblur.solve.depth.estimate_depth`).
 ``"oracle"``
     The pipeline's final non-blind step
-    (:func:`dualdeblur.solve.natural.hyper_laplacian_deblur`, its default
-    weight and exponent, RGB, exact adjoint, Fourier-preconditioned CG, at
-    most :data:`ORACLE_MAX_ITER` iterations per penalty) with the **true**
+    (:func:`dualdeblur.solve.natural.hyper_laplacian_deblur`, the weight of
+    :func:`oracle_weight` for the capture's noise, its default exponent, RGB,
+    exact adjoint, Fourier-preconditioned CG, at most :data:`ORACLE_MAX_ITER`
+    iterations per penalty) with the **true**
     blur: the simulator's own trajectory samples in the lens's window as the
     poses (not the MDF gridded on the pose lattice, whose trilinear splat is a
     blurrier kernel than the simulator's), the true depth and COR; depth from
@@ -86,6 +87,7 @@ __all__ = [
     "describe_steps",
     "l0_kernel_size",
     "nonblind_deblur",
+    "oracle_weight",
     "pair_depth",
     "pipeline_method",
     "pose_aligned_psnr",
@@ -178,6 +180,19 @@ def _truth(capture: Capture):
     return capture.truth
 
 
+#: The oracle's prior weight follows the capture's noise: ``HL_WEIGHT`` (measured at
+#: 1/255) times ``max(sigma, ORACLE_NOISE_FLOOR) ** ORACLE_NOISE_POWER``, ``sigma``
+#: in grey levels of 255 (docs/experiments/latent.md, "The oracle's weight and the noise").
+ORACLE_NOISE_POWER = 1.5
+ORACLE_NOISE_FLOOR = 0.4
+
+
+def oracle_weight(noise_sigma_255: float) -> float:
+    """The final step's prior weight for a capture of noise ``sigma`` (grey levels of 255)."""
+    sigma = max(float(noise_sigma_255), ORACLE_NOISE_FLOOR)
+    return HL_WEIGHT * sigma**ORACLE_NOISE_POWER
+
+
 def nonblind_deblur(
     capture: Capture,
     which: str,
@@ -186,7 +201,7 @@ def nonblind_deblur(
     depth=None,
     poses=None,
     mdf=None,
-    weight: float = HL_WEIGHT,
+    weight: float | None = None,
     max_iter: int = ORACLE_MAX_ITER,
     blurred=None,
 ) -> np.ndarray:
@@ -206,8 +221,9 @@ def nonblind_deblur(
         exposure window with their time weights
         (:meth:`dualdeblur.trajectory.Trajectory.poses_in`, the simulator's own
         blur). Give both or neither.
-    weight : float
-        Prior weight for images in [0, 1] (default :data:`HL_WEIGHT`).
+    weight : float, optional
+        Prior weight for images in [0, 1]; default :func:`oracle_weight` of the
+        capture's noise (``truth.info["noise_sigma_255"]``, 1 if not recorded).
     max_iter : int
         Most iterations per penalty of the final step (its ``inner_iter``).
     blurred : (H, W, 3) float32, optional
@@ -229,6 +245,8 @@ def nonblind_deblur(
     t = _truth(capture)
     rig = capture.rig if cor is None else capture.rig.with_cor(cor)
     depth = getattr(t, f"depth_{which}") if depth is None else depth
+    if weight is None:
+        weight = oracle_weight(t.info.get("noise_sigma_255", 1.0))
     if (poses is None) != (mdf is None):
         raise ValueError("give both poses and mdf, or neither (the true motion)")
     if poses is None:
