@@ -21,9 +21,12 @@ from dualdeblur.bench import (
     score,
 )
 from dualdeblur.bench.harness import (
+    ORACLE_NOISE_FLOOR,
     check_methods,
     describe_steps,
     l0_kernel_size,
+    nonblind_deblur,
+    oracle_weight,
     pose_aligned_psnr,
 )
 from dualdeblur.bench.spec import (
@@ -44,6 +47,7 @@ from dualdeblur.bench.spec import (
 from dualdeblur.data import load_scene
 from dualdeblur.metrics import psnr
 from dualdeblur.pipeline import DL_BMD, HOMOGRAPHY, NO_PRIOR, CorStep, Settings, Steps
+from dualdeblur.solve.natural import HL_WEIGHT
 
 CHEAP = ("blurred", "oracle")
 LENSES = ("narrow", "wide")
@@ -384,8 +388,6 @@ def test_true_depth_oracle_holds_the_true_depth_and_cor(capture):
 
 def test_the_oracle_deblurs_with_the_simulators_own_blur(scene):
     """The default motion is the truth's trajectory: better than the gridded MDF."""
-    from dualdeblur.bench.harness import nonblind_deblur
-
     cap = make_capture(scene, config="narrow-wide", seed=3, size=QUICK_SIZE, noise=0.0)
     t = cap.truth
     sharp = t.narrow[8:-8, 8:-8]
@@ -399,13 +401,6 @@ def test_the_oracle_deblurs_with_the_simulators_own_blur(scene):
 
 
 def test_the_oracle_weight_follows_the_noise(scene):
-    from dualdeblur.bench.harness import (
-        ORACLE_NOISE_FLOOR,
-        nonblind_deblur,
-        oracle_weight,
-    )
-    from dualdeblur.solve.natural import HL_WEIGHT
-
     assert oracle_weight(1.0) == pytest.approx(HL_WEIGHT)
     assert oracle_weight(4.0) == pytest.approx(8 * HL_WEIGHT)
     assert oracle_weight(0.0) == pytest.approx(oracle_weight(ORACLE_NOISE_FLOOR))

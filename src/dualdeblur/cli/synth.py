@@ -357,6 +357,16 @@ def _check_phone_settings(args, phone) -> None:
         raise CLIError(f"--phone-scale: {exc}") from None
 
 
+def _note_source(args, cap, name: str, image, depth) -> None:
+    """Record the source scene and seed in the truth's info, and say what the source is."""
+    cap.truth.info.update(scene=name, seed=args.seed)
+    log(
+        args,
+        f"synth: source {name} {image.shape[1]}x{image.shape[0]}, "
+        f"depth {np.min(depth):.2f}-{np.max(depth):.2f} m",
+    )
+
+
 def _run_phone(args: argparse.Namespace, t0: float) -> int:
     """``synth --phone``: simulate the phone's photos and write them with their truth."""
     phone = _phone_of(args)
@@ -377,16 +387,9 @@ def _run_phone(args: argparse.Namespace, t0: float) -> int:
         cor=args.cor,
         valid=valid,
     )
-    info = cap.truth.info
-    info["scene"] = name
-    info["seed"] = args.seed
+    _note_source(args, cap, name, image, depth)
     write_phone_capture(cap, args.output, quality=args.quality)
-    r = cap.rig
-    log(
-        args,
-        f"synth: source {name} {image.shape[1]}x{image.shape[0]}, "
-        f"depth {np.min(depth):.2f}-{np.max(depth):.2f} m",
-    )
+    r, info = cap.rig, cap.truth.info
     log(
         args,
         f"synth: phone {phone.name} ({phone.make} {phone.model}) at scale "
@@ -514,16 +517,9 @@ def _run(args: argparse.Namespace, t0: float) -> int:
         valid=valid,
         **kwargs,
     )
-    info = cap.truth.info
-    info["scene"] = name
-    info["seed"] = args.seed
+    _note_source(args, cap, name, image, depth)
     write_capture(cap, args.output, bit_depth=args.bit_depth)
-    r = cap.rig
-    log(
-        args,
-        f"synth: source {name} {image.shape[1]}x{image.shape[0]}, "
-        f"depth {np.min(depth):.2f}-{np.max(depth):.2f} m",
-    )
+    r, info = cap.rig, cap.truth.info
     log(
         args,
         f"synth: {args.config}, views {r.narrow.width}x{r.narrow.height}, focal "

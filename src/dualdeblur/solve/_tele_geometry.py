@@ -2,13 +2,15 @@
 
 The infinite-depth homography ``H = K_n R K_w^-1`` of a focal ratio ``s`` and a
 rotation vector, with the principal points at the image centres; its
-linearisation in ``(s, s w)`` about the identity; and the across- and
-along-baseline residuals of correspondences. The maths is in the placement
+linearisation in ``(s, s w)`` about the identity; the across- and
+along-baseline residuals of correspondences; the parallax direction under the
+lens rotation; and a first rotation from a similarity. The maths is in the placement
 module's docstring.
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -76,3 +78,53 @@ def _residuals(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d):
 def _basis(d: np.ndarray) -> np.ndarray:
     """(3, 3) orthonormal columns ``a_s`` (tilt), ``e_z`` (roll), ``a_w`` (the weak pan)."""
     return np.array([[d[0], 0.0, -d[1]], [d[1], 0.0, d[0]], [0.0, 1.0, 0.0]])
+
+
+def _parallax_direction(e: np.ndarray, rotvec) -> np.ndarray:
+    """The parallax direction in the tele photo, ``(R (e_x, e_y, 0))_xy`` normalised.
+
+    ``e`` is the baseline's direction before the lenses' rotation (module
+    docstring); the rig's baseline is ``R`` applied to it, so a roll of the tele
+    lens turns the parallax off ``e`` (0.5 degrees of roll put a tenth of a pixel
+    of a near point's parallax across the baseline, which biases the pan).
+    """
+    R = Rotation.from_rotvec(np.array(rotvec, np.float64)).as_matrix()
+    v = R[:2, :2] @ e
+    return v / np.hypot(*v)
+
+
+def _initial_rotation(
+    pts_n, pts_w, narrow_hw, wide_hw, f_w, *, threshold_px: float, min_inliers: int
+) -> np.ndarray:
+    """A first rotation from a RANSAC similarity (OpenCV), for misplacements too large
+    for the linearised model; the identity when none is found.
+
+    The similarity's angle is the roll; the wide point it maps the narrow centre to
+    is brought onto the optical axis (the smallest rotation that does it). Its
+    reprojection threshold ``threshold_px`` (narrow pixels) must let the parallax
+    through; fewer than ``min_inliers`` inliers give the identity.
+    """
+    M, mask = cv2.estimateAffinePartial2D(
+        pts_w.astype(np.float32),
+        pts_n.astype(np.float32),
+        method=cv2.RANSAC,
+        ransacReprojThreshold=threshold_px,
+        maxIters=2000,
+        confidence=0.999,
+    )
+    if M is None or mask is None or int(mask.sum()) < min_inliers:
+        return np.eye(3)
+    A, tr = M[:, :2].astype(np.float64), M[:, 2].astype(np.float64)
+    if abs(np.linalg.det(A)) < 1e-12:
+        return np.eye(3)
+    p_c = np.linalg.solve(A, _centre(narrow_hw) - tr)
+    r = np.array([*((p_c - _centre(wide_hw)) / f_w), 1.0])
+    r /= np.linalg.norm(r)
+    axis = np.cross(r, [0.0, 0.0, 1.0])
+    sin = np.linalg.norm(axis)
+    align = np.zeros(3) if sin < 1e-12 else axis / sin * np.arctan2(sin, r[2])
+    roll = np.arctan2(A[1, 0], A[0, 0])
+    return (
+        Rotation.from_rotvec([0.0, 0.0, roll]).as_matrix()
+        @ Rotation.from_rotvec(align).as_matrix()
+    )

@@ -114,7 +114,9 @@ from ._tele_geometry import (
     _centre,
     _homography,
     _hw,
+    _initial_rotation,
     _linear_columns,
+    _parallax_direction,
     _residuals,
     _rotvec_from_q,
 )
@@ -362,19 +364,6 @@ def _ransac(cols, t, unit_n, unit_w, gen) -> np.ndarray:
     return q[np.argmin(score)]
 
 
-def _parallax_direction(e: np.ndarray, rotvec) -> np.ndarray:
-    """The parallax direction in the tele photo, ``(R (e_x, e_y, 0))_xy`` normalised.
-
-    ``e`` is the baseline's direction before the lenses' rotation (module
-    docstring); the rig's baseline is ``R`` applied to it, so a roll of the tele
-    lens turns the parallax off ``e`` (0.5 degrees of roll put a tenth of a pixel
-    of a near point's parallax across the baseline, which biases the pan).
-    """
-    R = Rotation.from_rotvec(np.array(rotvec, np.float64)).as_matrix()
-    v = R[:2, :2] @ e
-    return v / np.hypot(*v)
-
-
 def _select(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d, unit) -> np.ndarray:
     """Inliers: across-baseline residual and parallax window (module docstring, step 3)."""
     r_perp, r_par = _residuals(s, rotvec, f_w, narrow_hw, wide_hw, pts_n, pts_w, d)
@@ -443,41 +432,6 @@ def _coverage(pts_n: np.ndarray, narrow_hw) -> float:
     return len(np.unique(iy * gx + ix)) / float(gx * gy)
 
 
-def _initial_rotation(pts_n, pts_w, narrow_hw, wide_hw, f_w) -> np.ndarray:
-    """A first rotation from a RANSAC similarity (OpenCV), for misplacements too large
-    for the linearised model; the identity when none is found.
-
-    The similarity's angle is the roll; the wide point it maps the narrow centre to
-    is brought onto the optical axis (the smallest rotation that does it). Its
-    threshold, :data:`SIMILARITY_THRESHOLD` of the narrow photo's longer side, lets
-    the parallax through.
-    """
-    M, mask = cv2.estimateAffinePartial2D(
-        pts_w.astype(np.float32),
-        pts_n.astype(np.float32),
-        method=cv2.RANSAC,
-        ransacReprojThreshold=SIMILARITY_THRESHOLD * max(narrow_hw),
-        maxIters=2000,
-        confidence=0.999,
-    )
-    if M is None or mask is None or int(mask.sum()) < MIN_INLIERS:
-        return np.eye(3)
-    A, tr = M[:, :2].astype(np.float64), M[:, 2].astype(np.float64)
-    if abs(np.linalg.det(A)) < 1e-12:
-        return np.eye(3)
-    p_c = np.linalg.solve(A, _centre(narrow_hw) - tr)
-    r = np.array([*((p_c - _centre(wide_hw)) / f_w), 1.0])
-    r /= np.linalg.norm(r)
-    axis = np.cross(r, [0.0, 0.0, 1.0])
-    sin = np.linalg.norm(axis)
-    align = np.zeros(3) if sin < 1e-12 else axis / sin * np.arctan2(sin, r[2])
-    roll = np.arctan2(A[1, 0], A[0, 0])
-    return (
-        Rotation.from_rotvec([0.0, 0.0, roll]).as_matrix()
-        @ Rotation.from_rotvec(align).as_matrix()
-    )
-
-
 def _not_same_scene(n: int) -> PlacementError:
     return PlacementError(
         f"the two photos do not show the same scene (only {n} features match); "
@@ -532,7 +486,15 @@ def _feature_fit(gn, gw, geo, e, max_side_px, gen):
         raise _not_same_scene(len(pts_n))
 
     c_n, c_w = _centre(narrow_hw), _centre(wide_hw)
-    R0 = _initial_rotation(pts_n, pts_w, narrow_hw, wide_hw, f_w)
+    R0 = _initial_rotation(
+        pts_n,
+        pts_w,
+        narrow_hw,
+        wide_hw,
+        f_w,
+        threshold_px=SIMILARITY_THRESHOLD * max(narrow_hw),
+        min_inliers=MIN_INLIERS,
+    )
     K_w = _K(f_w, wide_hw)
     pts_w0 = project(K_w @ R0 @ np.linalg.inv(K_w), pts_w)
     d = _parallax_direction(e, Rotation.from_matrix(R0).as_rotvec())
