@@ -376,7 +376,7 @@ def test_two_runs_to_one_output_one_wins(capture, tmp_path):
     assert [rc for rc, _ in results] == [0, 2], results
     assert results[0][1] == ""
     assert re.fullmatch(
-        r"dualdeblur deblur: error: .*out (is taken: another dualdeblur run \(process \d+\) is "
+        r"dualdeblur deblur: error: .*out (is taken: another dualdeblur run( \(process \d+\))? is "
         r"writing it|already exists and is not empty); .*\n",
         results[1][1],
     ), results[1][1]

@@ -24,6 +24,7 @@ import os
 import shutil
 import tempfile
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -408,6 +409,20 @@ def _taken(path: Path, lock: Path, owner: str) -> FileExistsError:
     )
 
 
+def _owner(fd: int, tries: int = 20, wait_s: float = 0.005) -> str:
+    """The process id written in a held lock file ("" if none comes within ~0.1 s).
+
+    The holder writes its id just after it locks, so a reader that comes in
+    between waits a moment for it.
+    """
+    for _ in range(tries):
+        owner = os.pread(fd, 32, 0).decode(errors="replace").strip()
+        if owner:
+            return owner
+        time.sleep(wait_s)
+    return ""
+
+
 def _acquire(path: Path, lock: Path) -> int:
     """Lock ``lock`` for this process (its descriptor), or raise :func:`_taken`'s error."""
     if not lock.parent.is_dir():
@@ -426,7 +441,7 @@ def _acquire(path: Path, lock: Path) -> int:
                 if exc.errno not in (errno.EAGAIN, errno.EACCES):
                     os.close(fd)
                     raise
-                owner = os.pread(fd, 32, 0).decode(errors="replace").strip()
+                owner = _owner(fd)
                 os.close(fd)
                 raise _taken(path, lock, owner) from None
             # the holder before us unlinks the file as it lets go: lock the file that is there
