@@ -88,9 +88,6 @@ class Settings:
     mdf_threshold : float in [0, 1)
         After the MDF step, weights below ``mdf_threshold * max`` are set to 0
         (Pan et al. 2014's clean-up; :data:`dualdeblur.solve.mdf.TIKHONOV_THRESHOLD`).
-    mdf_covariance : float >= 0
-        Multiplier of the latent image's posterior gradient variance added
-        to the MDF step (:func:`dualdeblur.solve.mdf.gradient_variance`); 0: off.
     support_threshold : float in [0, 1)
         MDF weights below ``support_threshold * max`` are dropped after each
         MDF step.
@@ -136,7 +133,6 @@ class Settings:
     mdf_max_pixels: int = 20000
     mdf_tikhonov: float = TIKHONOV_WEIGHT
     mdf_threshold: float = TIKHONOV_THRESHOLD
-    mdf_covariance: float = 0.0
     support_threshold: float = 0.02
     support_dilation: int = 1
     max_poses: int | None = 600
@@ -173,7 +169,6 @@ class Settings:
             "tv_weight_intermediate",
             "final_tv_weight_intermediate",
             "mdf_tikhonov",
-            "mdf_covariance",
         ):
             _check_real(self, name, lo=0, closed="[")
         _check_real(self, "keep_gradients", lo=0, hi=1, closed="(]")

@@ -26,7 +26,7 @@ from ..poses import PoseGrid, carry_support, merge_poses, splat_to_grid
 from ..solve.cor import estimate_cor
 from ..solve.depth import estimate_depth
 from ..solve.latent import fourier_preconditioner, tv_deblur
-from ..solve.mdf import estimate_mdf, gradient_variance, prior_weight
+from ..solve.mdf import estimate_mdf, prior_weight
 from .settings import Settings
 from .state import State
 
@@ -77,14 +77,6 @@ def plain_prior(rig: Rig, scale_index: int, settings: Settings) -> float:
 def no_prior(rig: Rig, scale_index: int, settings: Settings) -> float:
     """No DL prior: each lens's MDF on its own (the Fig. S3 ablation)."""
     return 0.0
-
-
-def noise_sigma(image) -> float:
-    """Noise standard deviation of a grey image (Immerkaer 1996, image units)."""
-    img = np.asarray(image, np.float64)
-    kern = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float64)
-    r = cv2.filter2D(img, -1, kern)[1:-1, 1:-1]
-    return float(np.sqrt(np.pi / 2) * np.abs(r).mean() / 6.0)
 
 
 # ----------------------------------------------------------------------- operators
@@ -188,16 +180,6 @@ class MdfStep:
         mdfs = {}
         for k, other in (("narrow", "wide"), ("wide", "narrow")):
             op = lens_operator(state, k, grid.poses, state.mdf[k], cache=False)
-            variance = None
-            if settings.mdf_covariance > 0:
-                sigma = noise_sigma(state.blurred_grey[k])
-                tv = settings.tv_weight if state.rgb else settings.tv_weight_intermediate
-                variance = settings.mdf_covariance * gradient_variance(
-                    grey(state.latent[k]),
-                    noise_sigma=sigma,
-                    mdf_energy=float(np.sum(np.square(state.mdf[k]))),
-                    tv_weight=tv,
-                )
             mdfs[k], state.info[f"mdf_{k}"] = estimate_mdf(
                 op,
                 grey(state.latent[k]),
@@ -208,7 +190,6 @@ class MdfStep:
                 x0=state.mdf[k],
                 tikhonov=settings.mdf_tikhonov,
                 threshold=settings.mdf_threshold,
-                variance=variance,
                 max_pixels=settings.mdf_max_pixels,
                 border=MDF_BORDER,
                 rng=settings.seed,

@@ -36,7 +36,6 @@ __all__ = [
     "TIKHONOV_WEIGHT",
     "MdfInfo",
     "estimate_mdf",
-    "gradient_variance",
     "image_gradients",
     "mdf_system",
     "nonneg_lasso_gram",
@@ -104,37 +103,6 @@ def sample_pixels(shape, *, max_pixels: int = 20000, border: int = 0, rng=None) 
         rng = np.random.default_rng(rng)
         idx = np.sort(rng.choice(idx, size=max_pixels, replace=False))
     return idx.astype(np.int64)
-
-
-def gradient_variance(latent, *, noise_sigma: float, mdf_energy: float, tv_weight: float):
-    """Posterior variance of the latent image's gradients (diagonal approximation).
-
-    The latent step's objective ``1/2 ||M L - B||^2 + tv ||grad L||_1`` read
-    as a negative log posterior with noise variance ``sigma^2`` has the
-    Hessian ``(M^T M + tv D^T W D) / sigma^2`` with ``W = 1 / |grad L|``
-    (IRLS). Its diagonal at a pixel is about ``(||w||^2 + 4 tv / |grad L|) /
-    sigma^2``, and a difference of two pixels has twice their variance::
-
-        var(grad L) = 2 sigma^2 / (||w||^2 + 4 tv / |grad L|)
-
-    Levin et al. (CVPR 2011) add ``sum var`` to the kernel step's quadratic
-    term: the expected data term ``E ||A(x) w - b||^2`` over the latent
-    image's posterior instead of its value at the mean.
-
-    Parameters
-    ----------
-    latent : (H, W) float grey image in [0, 1]
-    noise_sigma : float, noise standard deviation (image units)
-    mdf_energy : float, ``sum_p w_p^2`` of the current MDF
-    tv_weight : float, the latent step's TV weight
-
-    Returns
-    -------
-    (H, W) float64, the variance of each gradient component
-    """
-    g = image_gradients(latent)
-    mag = np.maximum(np.hypot(g[..., 0], g[..., 1]).astype(np.float64), 1e-4)
-    return 2.0 * noise_sigma**2 / (mdf_energy + 4.0 * tv_weight / mag)
 
 
 def mdf_system(
@@ -302,7 +270,6 @@ def estimate_mdf(
     keep_gradients: float = 1.0,
     tikhonov: float = TIKHONOV_WEIGHT,
     threshold: float = TIKHONOV_THRESHOLD,
-    variance=None,
     max_pixels: int = 20000,
     border: int = 0,
     rng=None,
@@ -323,10 +290,6 @@ def estimate_mdf(
         Tikhonov weight relative to the Gram matrix's mean diagonal.
     threshold : float in [0, 1)
         Weights below ``threshold * max`` are set to 0 before normalising.
-    variance : (H, W) optional
-        Posterior variance of the latent image's gradients
-        (:func:`gradient_variance`): its sum over the fitted pixels (both
-        components, scaled as the Gram matrix) is added to the diagonal.
     max_pixels, border, rng
         The pixel subsample (:func:`sample_pixels`).
 
@@ -356,12 +319,6 @@ def estimate_mdf(
         border=border,
         rng=rng,
     )
-    covariance = 0.0
-    if variance is not None:
-        v = np.asarray(variance, np.float64).reshape(-1)[sysinfo["pixels"]]
-        covariance = 2.0 * sysinfo["scale"] * float(v.sum())
-        covariance_rel = covariance / (float(np.trace(C)) / n)
-        C = C + covariance * np.eye(n)
     if prior is not None and alpha > 0:
         C = C + alpha * np.eye(n)
         d = d + alpha * prior
@@ -377,5 +334,4 @@ def estimate_mdf(
         "n_pixels": int(len(sysinfo["pixels"])),
         "gram_scale": sysinfo["scale"],
         "mass": float(total),
-        "covariance": covariance_rel if variance is not None else 0.0,
     }
