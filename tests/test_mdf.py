@@ -8,8 +8,10 @@ from dualdeblur.blur import LensBlur
 from dualdeblur.camera import Lens, Rig
 from dualdeblur.poses import pose_grid
 from dualdeblur.solve.mdf import (
+    TAIL_THRESHOLD,
     TIKHONOV_THRESHOLD,
     TIKHONOV_WEIGHT,
+    connected_tail,
     estimate_mdf,
     image_gradients,
     mdf_system,
@@ -128,6 +130,43 @@ def test_a_large_tikhonov_weight_spreads_the_mass(problem):
     assert kept.min() >= 0.5 * kept.max() - 1e-12 and len(kept) < (wide > 1e-6).sum()
 
 
+def test_connected_tail_keeps_the_faint_path_and_drops_a_lone_weight():
+    # a path along pan with a faint tail, and a faint weight two lattice steps off it
+    indices = np.array([[0, 0, 0], [1, 0, 0], [2, 1, 0], [3, 2, 0], [4, 2, 0], [0, 3, 0]])
+    w = np.array([0.5, 0.3, 0.04, 0.03, 0.03, 0.03])
+    kept = connected_tail(indices, w, threshold=0.1)
+    np.testing.assert_allclose(kept, np.r_[w[:5], 0.0] / w[:5].sum())
+    # a faint weight on its own, or everything strong: the threshold as it is
+    assert connected_tail(indices, w, threshold=0.0) == pytest.approx(w / w.sum())
+    lone = np.array([0.9, 0.0, 0.0, 0.0, 0.0, 0.1])
+    assert connected_tail(indices, lone, threshold=0.5) == pytest.approx([1, 0, 0, 0, 0, 0])
+    # diagonal neighbours in all three axes connect; zeros pass through
+    diagonal = connected_tail([[0, 0, 0], [1, 1, 1]], [1.0, 0.01], 0.5)
+    assert diagonal == pytest.approx(np.array([1.0, 0.01]) / 1.01)
+    assert not connected_tail(indices, np.zeros(6)).any()
+
+
+def test_the_faint_tail_of_a_known_mdf_is_recovered(problem):
+    """The hysteresis keeps a tail that the plain clean-up drops, and its centroid."""
+    op, img, blurred, true, grid = problem
+    # the truth of `problem` with a faint tail added: 4 % of the largest weight per pose
+    tail = [[-1, 0, 0], [-2, -1, 0], [-3, -1, 0], [-4, -2, 0]]
+    faint = true.copy()
+    faint[grid.lookup(tail)] = 0.013
+    faint /= faint.sum()
+    op = LensBlur(op.lens, op.depth, grid.poses, faint, op.cor)
+    rng = np.random.default_rng(1)
+    blurred = op.forward(img) + rng.normal(0, 0.002, img.shape).astype(np.float32)
+    w, _ = estimate_mdf(op, img, blurred, border=6, tikhonov=1e-4, threshold=TAIL_THRESHOLD)
+    plain, _ = estimate_mdf(op, img, blurred, border=6, tikhonov=1e-4)
+    hyst = connected_tail(grid.indices, w, TIKHONOV_THRESHOLD)
+    err = {
+        k: np.linalg.norm((v - faint) @ grid.poses) for k, v in (("plain", plain), ("hyst", hyst))
+    }
+    assert err["hyst"] < 0.5 * err["plain"], err
+    assert hyst[grid.lookup(tail)].sum() > 0.5 * faint[grid.lookup(tail)].sum()
+
+
 def test_errors(problem):
     op, img, blurred, true, grid = problem
     with pytest.raises(ValueError, match=r"prior has 3 weights but the grid has"):
@@ -138,6 +177,10 @@ def test_errors(problem):
         estimate_mdf(op, img, blurred, tikhonov=-1)
     with pytest.raises(ValueError, match=r"need tikhonov >= 0 and threshold in \[0, 1\)"):
         estimate_mdf(op, img, blurred, threshold=1.0)
+    with pytest.raises(ValueError, match=r"mdf has 2 weights but there are 3 poses"):
+        connected_tail(np.zeros((3, 3), int), np.ones(2))
+    with pytest.raises(ValueError, match=r"threshold must be in \[0, 1\), got 1.0"):
+        connected_tail(np.zeros((2, 3), int), np.ones(2), threshold=1.0)
     with pytest.raises(ValueError, match=r"lam must be >= 0"):
         nonneg_lasso_gram(np.eye(2), np.ones(2), lam=-1)
     with pytest.raises(ValueError, match=r"grey \(H, W\) images"):

@@ -17,7 +17,7 @@ from numbers import Integral, Real
 from ..camera import Rig, exposure_overlap
 from ..solve.depth import DEFAULT_DEPTH_BOUNDS
 from ..solve.latent import TV_WEIGHT
-from ..solve.mdf import ALPHA_BASE, TIKHONOV_THRESHOLD, TIKHONOV_WEIGHT
+from ..solve.mdf import ALPHA_BASE, TAIL_THRESHOLD, TIKHONOV_THRESHOLD, TIKHONOV_WEIGHT
 
 __all__ = [
     "FINAL_PASS_LATENT_ITER",
@@ -87,7 +87,14 @@ class Settings:
         (:data:`dualdeblur.solve.mdf.TIKHONOV_WEIGHT`).
     mdf_threshold : float in [0, 1)
         After the MDF step, weights below ``mdf_threshold * max`` are set to 0
-        (Pan et al. 2014's clean-up; :data:`dualdeblur.solve.mdf.TIKHONOV_THRESHOLD`).
+        (Pan et al. 2014's clean-up; :data:`dualdeblur.solve.mdf.TIKHONOV_THRESHOLD`)
+        unless ``mdf_tail_threshold`` keeps them.
+    mdf_tail_threshold : float in [0, mdf_threshold]
+        Weights from ``mdf_tail_threshold * max`` up stay where they connect
+        on the pose lattice to one above ``mdf_threshold * max``
+        (:func:`dualdeblur.solve.mdf.connected_tail`,
+        :data:`dualdeblur.solve.mdf.TAIL_THRESHOLD`); ``mdf_threshold``: the
+        plain clean-up.
     support_threshold : float in [0, 1)
         MDF weights below ``support_threshold * max`` are dropped after each
         MDF step.
@@ -133,6 +140,7 @@ class Settings:
     mdf_max_pixels: int = 20000
     mdf_tikhonov: float = TIKHONOV_WEIGHT
     mdf_threshold: float = TIKHONOV_THRESHOLD
+    mdf_tail_threshold: float = TAIL_THRESHOLD
     support_threshold: float = 0.02
     support_dilation: int = 1
     max_poses: int | None = 600
@@ -174,6 +182,12 @@ class Settings:
         _check_real(self, "keep_gradients", lo=0, hi=1, closed="(]")
         for name in ("mdf_threshold", "support_threshold"):
             _check_real(self, name, lo=0, hi=1, closed="[)")
+        _check_real(self, "mdf_tail_threshold", lo=0, hi=1, closed="[)")
+        if self.mdf_tail_threshold > self.mdf_threshold:
+            raise ValueError(
+                f"mdf_tail_threshold must be at most mdf_threshold ({self.mdf_threshold:g}), "
+                f"got {self.mdf_tail_threshold!r}"
+            )
         _check_real(self, "latent_pose_merge", lo=1, closed="[")
         bounds = self.depth_bounds
         if (

@@ -26,7 +26,7 @@ from ..poses import PoseGrid, carry_support, merge_poses, splat_to_grid
 from ..solve.cor import estimate_cor
 from ..solve.depth import estimate_depth
 from ..solve.latent import fourier_preconditioner, tv_deblur
-from ..solve.mdf import estimate_mdf, prior_weight
+from ..solve.mdf import connected_tail, estimate_mdf, prior_weight
 from .settings import Settings
 from .state import State
 
@@ -160,9 +160,12 @@ class MdfStep:
     """The MDF step (Eq. S11, thesis 5.18-5.19): narrow, then wide, each with the other as prior.
 
     Each lens's MDF is fitted on image gradients
-    (:func:`dualdeblur.solve.mdf.estimate_mdf`) with the other lens's MDF as
-    the DL prior of weight ``prior(rig, scale_index, settings)``; then the
-    tail below ``support_threshold * max`` is dropped, the grid shrinks to the
+    (:func:`dualdeblur.solve.mdf.estimate_mdf`, weights below
+    ``mdf_tail_threshold * max`` dropped) with the other lens's MDF as the DL
+    prior of weight ``prior(rig, scale_index, settings)``; then both keep
+    the weights above ``mdf_threshold * max`` and those joined to them on
+    the lattice (:func:`dualdeblur.solve.mdf.connected_tail`), the tail
+    below ``support_threshold * max`` is dropped, the grid shrinks to the
     dilated support of both MDFs (:func:`carry`) and both MDFs are centred on
     the identity pose (:func:`centre_mdfs`).
 
@@ -189,11 +192,13 @@ class MdfStep:
                 alpha=alpha,
                 x0=state.mdf[k],
                 tikhonov=settings.mdf_tikhonov,
-                threshold=settings.mdf_threshold,
+                threshold=settings.mdf_tail_threshold,
                 max_pixels=settings.mdf_max_pixels,
                 border=MDF_BORDER,
                 rng=settings.seed,
             )
+        for k in LENSES:
+            mdfs[k] = connected_tail(grid.indices, mdfs[k], settings.mdf_threshold)
         for k in LENSES:
             # drop the long tail of tiny weights (as kernel estimators do), keep the mass 1
             w = mdfs[k]

@@ -29,12 +29,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 __all__ = [
     "ALPHA_BASE",
+    "TAIL_THRESHOLD",
     "TIKHONOV_THRESHOLD",
     "TIKHONOV_WEIGHT",
     "MdfInfo",
+    "connected_tail",
     "estimate_mdf",
     "image_gradients",
     "mdf_system",
@@ -49,6 +52,10 @@ TIKHONOV_WEIGHT = 0.01
 #: Weights below this share of the largest are dropped after the MDF step
 #: (as Pan et al. 2014 clean their kernels).
 TIKHONOV_THRESHOLD = 0.05
+#: Weights from this share of the largest up to :data:`TIKHONOV_THRESHOLD` stay
+#: where they connect on the pose lattice to a weight above it
+#: (:func:`connected_tail`, ours): a camera path is connected, so is its MDF.
+TAIL_THRESHOLD = 0.02
 #: Base of the DL-prior weight schedule: ``alpha = 5^((9-i)/2)`` at scale ``i`` (S2f).
 ALPHA_BASE = 5.0
 
@@ -58,6 +65,46 @@ def prior_weight(scale_index: int, base: float = ALPHA_BASE) -> float:
     if scale_index < 1:
         raise ValueError(f"scale index counts from 1 (full size), got {scale_index}")
     return float(base) ** ((9 - scale_index) / 2.0)
+
+
+def connected_tail(indices, mdf, threshold: float = TIKHONOV_THRESHOLD) -> np.ndarray:
+    """Keep the weights connected to a strong one: hysteresis on the pose lattice.
+
+    A weight of at least ``threshold * max`` is strong; any other non-zero
+    weight stays only where a chain of non-zero weights, neighbours on the
+    lattice (the 26 around a lattice point), joins it to a strong one. The
+    camera's path is connected, so the faint tail of its MDF is joined to
+    the bulk, while a faint weight on its own is not (as the edge tracking
+    of Canny 1986 keeps weak edges that touch strong ones).
+
+    Parameters
+    ----------
+    indices : (N, 3) int
+        Lattice coordinates of the poses (:attr:`dualdeblur.poses.PoseGrid.indices`).
+    mdf : (N,) float, non-negative
+    threshold : float in [0, 1)
+
+    Returns
+    -------
+    (N,) float64, the kept weights normalised to sum 1 (``mdf`` unchanged
+    if all its weights are 0)
+    """
+    w = np.asarray(mdf, np.float64).reshape(-1)
+    idx = np.asarray(indices, np.int64).reshape(-1, 3)
+    if idx.shape[0] != w.shape[0]:
+        raise ValueError(f"mdf has {w.shape[0]} weights but there are {idx.shape[0]} poses")
+    if not 0 <= threshold < 1:
+        raise ValueError(f"threshold must be in [0, 1), got {threshold}")
+    if w.max(initial=0.0) <= 0:
+        return w
+    idx = idx - idx.min(axis=0)
+    support = np.zeros(tuple(idx.max(axis=0) + 1), bool)
+    support[tuple(idx.T)] = w > 0
+    labels, _ = ndimage.label(support, structure=np.ones((3, 3, 3), bool))
+    label = labels[tuple(idx.T)]
+    strong = np.unique(label[w >= threshold * w.max()])
+    kept = np.where(np.isin(label, strong), w, 0.0)
+    return kept / kept.sum()
 
 
 def image_gradients(image) -> np.ndarray:
