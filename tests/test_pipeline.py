@@ -433,7 +433,6 @@ BAD_SETTINGS = [
     ("mdf_threshold", 1.0, r"mdf_threshold must be a finite number in \[0, 1\), got 1.0"),
     ("mdf_tail_threshold", -0.1, r"mdf_tail_threshold must be a finite number in \[0, 1\)"),
     ("mdf_tail_threshold", 0.06, r"mdf_tail_threshold must be at most mdf_threshold \(0.05\)"),
-    ("support_threshold", -0.1, r"support_threshold must be a finite number in \[0, 1\)"),
     ("support_dilation", -1, r"support_dilation must be an integer >= 0, got -1"),
     ("max_poses", 0, r"max_poses must be an integer >= 1 or None, got 0"),
     ("depth_bounds", (2.0, 1.0), r"depth_bounds must be \(near, far\) metres with 0 < near"),
@@ -455,7 +454,7 @@ def test_bad_settings(name, value, match):
 def test_every_setting_is_validated_and_there_are_at_most_25():
     names = [f.name for f in fields(Settings)]
     assert len(names) <= 25
-    assert sorted(names) == sorted(n for n, _, _ in BAD_SETTINGS)
+    assert sorted(names) == sorted({n for n, _, _ in BAD_SETTINGS})
 
 
 def test_bad_inputs():

@@ -94,16 +94,14 @@ class Settings:
         on the pose lattice to one above ``mdf_threshold * max``
         (:func:`dualdeblur.solve.mdf.connected_tail`,
         :data:`dualdeblur.solve.mdf.TAIL_THRESHOLD`); ``mdf_threshold``: the
-        plain clean-up.
-    support_threshold : float in [0, 1)
-        MDF weights below ``support_threshold * max`` are dropped after each
-        MDF step.
+        plain clean-up. The pose grid carried on is the dilated support of
+        both MDFs above this share of their sum's largest weight.
     support_dilation : int
         The support kept for the next estimate (and scale) is dilated by this
         many lattice steps.
     max_poses : int or None
         Cap on the pose grid carried between steps and scales; over it the
-        support threshold rises until the grid fits.
+        threshold of the carried support rises until the grid fits.
     depth_bounds : (near, far), metres
         Range of the depth step.
     latent_max_iter, latent_cg_iter : int
@@ -141,7 +139,6 @@ class Settings:
     mdf_tikhonov: float = TIKHONOV_WEIGHT
     mdf_threshold: float = TIKHONOV_THRESHOLD
     mdf_tail_threshold: float = TAIL_THRESHOLD
-    support_threshold: float = 0.02
     support_dilation: int = 1
     max_poses: int | None = 600
     depth_bounds: tuple[float, float] = DEFAULT_DEPTH_BOUNDS
@@ -180,8 +177,7 @@ class Settings:
         ):
             _check_real(self, name, lo=0, closed="[")
         _check_real(self, "keep_gradients", lo=0, hi=1, closed="(]")
-        for name in ("mdf_threshold", "support_threshold"):
-            _check_real(self, name, lo=0, hi=1, closed="[)")
+        _check_real(self, "mdf_threshold", lo=0, hi=1, closed="[)")
         _check_real(self, "mdf_tail_threshold", lo=0, hi=1, closed="[)")
         if self.mdf_tail_threshold > self.mdf_threshold:
             raise ValueError(

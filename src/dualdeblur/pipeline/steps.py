@@ -164,9 +164,8 @@ class MdfStep:
     ``mdf_tail_threshold * max`` dropped) with the other lens's MDF as the DL
     prior of weight ``prior(rig, scale_index, settings)``; then both keep
     the weights above ``mdf_threshold * max`` and those joined to them on
-    the lattice (:func:`dualdeblur.solve.mdf.connected_tail`), the tail
-    below ``support_threshold * max`` is dropped, the grid shrinks to the
-    dilated support of both MDFs (:func:`carry`) and both MDFs are centred on
+    the lattice (:func:`dualdeblur.solve.mdf.connected_tail`), the grid
+    shrinks to the dilated support of both MDFs (:func:`carry`) and both MDFs are centred on
     the identity pose (:func:`centre_mdfs`).
 
     Attributes
@@ -198,12 +197,7 @@ class MdfStep:
                 rng=settings.seed,
             )
         for k in LENSES:
-            mdfs[k] = connected_tail(grid.indices, mdfs[k], settings.mdf_threshold)
-        for k in LENSES:
-            # drop the long tail of tiny weights (as kernel estimators do), keep the mass 1
-            w = mdfs[k]
-            w = np.where(w >= settings.support_threshold * w.max(), w, 0.0)
-            state.mdf[k] = w / w.sum()
+            state.mdf[k] = connected_tail(grid.indices, mdfs[k], settings.mdf_threshold)
         new_grid = carry(grid, state.mdf, grid.step, state.bounds, settings)
         for k in LENSES:
             state.mdf[k] = resplat(grid, state.mdf[k], new_grid)
@@ -344,11 +338,12 @@ def centre_output(state: State) -> np.ndarray:
 def carry(grid: PoseGrid, mdfs, step, bounds, settings: Settings) -> PoseGrid:
     """The dilated support of both MDFs on the lattice ``step``, at most ``max_poses`` poses.
 
-    Over the cap the support threshold is raised (x1.5 at a time) until the
-    grid fits: the weakest poses go first.
+    The support: the poses where the MDFs' sum is at least
+    ``mdf_tail_threshold`` of its largest weight. Over the cap that threshold
+    is raised (x1.5 at a time) until the grid fits: the weakest poses go first.
     """
     w_sum = mdfs["narrow"] + mdfs["wide"]
-    threshold = settings.support_threshold
+    threshold = settings.mdf_tail_threshold
     while True:
         new_grid, _ = carry_support(
             grid,
