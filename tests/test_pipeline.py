@@ -7,6 +7,7 @@ import pytest
 from dualdeblur.bench.spec import bench_settings, blur_for_size, make_capture
 from dualdeblur.blur import LensBlur
 from dualdeblur.camera import LENSES
+from dualdeblur.colour import grey
 from dualdeblur.data import load_scene
 from dualdeblur.metrics import depth_rmse, psnr_aligned
 from dualdeblur.pipeline import (
@@ -28,8 +29,9 @@ from dualdeblur.pipeline import (
     plain_prior,
     window_prior,
 )
-from dualdeblur.pipeline.steps import carry
+from dualdeblur.pipeline.steps import carry, register_wide
 from dualdeblur.poses import pose_grid
+from dualdeblur.solve.depth import estimate_depth
 from dualdeblur.synth import simulate
 
 
@@ -471,3 +473,43 @@ def test_bad_inputs():
         deblur(cap.narrow, cap.wide, {})
     with pytest.raises(ValueError, match=r"wide image must be \(H, W, 3\) RGB or \(H, W\) grey"):
         deblur(cap.narrow, cap.wide[..., :2], cap.rig)
+
+
+def test_register_wide_cancels_the_offset_across_the_baseline():
+    """The wide result, off the stereo geometry by a tilt, comes back onto it; its MDF moves."""
+    cap = _capture()
+    rig, truth = cap.rig, cap.truth
+    tilt = np.array([2.0 / rig.wide.focal_px, 0.0, 0.0])  # about 2 px across the +x baseline
+    op = LensBlur.from_rig(rig, "wide", truth.depth_wide, tilt[None, :], np.ones(1))
+    wide = np.ascontiguousarray(truth.wide, np.float32)
+    off = np.clip(op.warp(wide, 0, cv2.INTER_CUBIC), 0, 1).reshape(wide.shape)
+    measured = estimate_depth(grey(truth.narrow), grey(off), rig).cross_baseline_px
+    assert abs(measured) > 1.0
+    grid = pose_grid(rig, 6, max_roll_px=0.0)
+    state = State(
+        rig=rig,
+        scale_index=1,
+        scale=1.0,
+        blurred={"narrow": cap.narrow, "wide": cap.wide},
+        blurred_grey={"narrow": grey(cap.narrow), "wide": grey(cap.wide)},
+        bounds=grid,
+        grid=grid,
+        mdf={"narrow": grid.delta(), "wide": grid.delta()},
+        latent={"narrow": truth.narrow.copy(), "wide": off},
+        depth={"narrow": truth.depth_narrow, "wide": truth.depth_wide},
+        depth_wide_measured=np.ones(rig.wide.shape, bool),
+        depth_misregistration_px=measured,
+    )
+    d = register_wide(state)
+    np.testing.assert_allclose(d, -tilt, atol=0.2 * abs(tilt[0]))
+    after = estimate_depth(grey(truth.narrow), grey(state.latent["wide"]), rig).cross_baseline_px
+    assert abs(after) < 0.25 * abs(measured)
+    # the wide MDF moves the other way (its blur stays), the narrow one stays put
+    assert state.mdf["wide"].sum() == pytest.approx(1.0)
+    np.testing.assert_allclose(state.mdf["wide"] @ state.grid.poses, -d, atol=1e-9)
+    np.testing.assert_allclose(state.mdf["narrow"] @ state.grid.poses, 0.0, atol=1e-12)
+    # nothing measured: nothing moves
+    state.depth_misregistration_px = float("nan")
+    before = state.latent["wide"].copy()
+    assert not register_wide(state).any()
+    np.testing.assert_array_equal(state.latent["wide"], before)

@@ -45,6 +45,7 @@ from .steps import (
     latent_step,
     no_prior,
     plain_prior,
+    register_wide,
     resplat,
     rgb_start,
 )
@@ -188,6 +189,7 @@ def deblur(
             final = replace(final, latent_max_iter=settings.final_pass_latent_iter)
         run(("depth", "latent"), 1, 1, final)
     t = time.perf_counter()
+    register_wide(state)
     c = centre_output(state)
     timings["centre"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_start

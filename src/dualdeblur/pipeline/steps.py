@@ -44,6 +44,7 @@ __all__ = [
     "latent_step",
     "no_prior",
     "plain_prior",
+    "register_wide",
     "resplat",
     "window_prior",
 ]
@@ -332,6 +333,62 @@ def centre_output(state: State) -> np.ndarray:
     if np.any(c):
         _warp_views(state, c, cv2.INTER_CUBIC)
     return c
+
+
+def register_wide(state: State, probe: float = 0.01) -> np.ndarray:
+    """Move the wide result across the baseline onto the narrow's stereo geometry.
+
+    A stereo pair has no offset across its baseline; the last depth step
+    measured one (``state.depth_misregistration_px``, full-size narrow
+    pixels, :func:`dualdeblur.solve.depth.cross_baseline_shift`): with
+    unequal exposure windows the wide lens's blind estimate keeps near its
+    own blurred view's mean pose. The wide latent image, depth map and
+    measured mask are warped by the pan/tilt pose ``d`` that cancels it (its
+    image motion found by warping with ``probe`` radians about x and y),
+    and the wide MDF moves by ``-d`` (bilinear splat onto the grid, grown
+    by the shifted lattice), so that the wide blur is unchanged to first
+    order. The offset along the baseline is not measurable (it is a constant
+    inverse-depth offset) and stays.
+
+    Returns
+    -------
+    (3,) float ndarray
+        The pose ``d`` (radians; zeros when nothing was measured).
+    """
+    m = state.depth_misregistration_px
+    if not np.isfinite(m) or m == 0:
+        return np.zeros(3)
+    b = np.asarray(state.rig.baseline, np.float64)[:2]
+    u = b / np.hypot(*b)
+    across = np.array([-u[1], u[0]])  # (x, y): positive m = the wide view sits that way
+    ratio = state.rig.wide.focal_px / state.rig.narrow.focal_px
+    target = -m * state.scale * ratio * across  # wide pixels at the state's scale
+    img = np.ascontiguousarray(grey(state.latent["wide"]), np.float64)
+    jac = np.empty((2, 2))
+    for i in range(2):
+        pose = np.zeros((1, 3))
+        pose[0, i] = probe
+        op = lens_operator(state, "wide", pose, np.ones(1), cache=False)
+        moved = op.warp(img.astype(np.float32), 0, cv2.INTER_LINEAR).reshape(img.shape)
+        jac[:, i] = np.asarray(cv2.phaseCorrelate(img, moved.astype(np.float64))[0]) / probe
+    d = np.zeros(3)
+    d[:2] = np.linalg.solve(jac, target)
+    op = lens_operator(state, "wide", d[None, :], np.ones(1), cache=False)
+    lat = np.ascontiguousarray(state.latent["wide"], np.float32)
+    state.latent["wide"] = np.clip(op.warp(lat, 0, cv2.INTER_CUBIC), 0, 1).reshape(lat.shape)
+    state.depth["wide"] = op.warp(state.depth["wide"], 0, cv2.INTER_NEAREST)
+    mask = state.depth_wide_measured.astype(np.float32)
+    state.depth_wide_measured = op.warp(mask, 0, cv2.INTER_NEAREST) > 0.5
+    grid = state.grid
+    shift = np.rint(-d / grid.step).astype(np.int64)
+    grown = PoseGrid(grid.step, np.unique(np.vstack([grid.indices, grid.indices + shift]), axis=0))
+    state.mdf["narrow"] = resplat(grid, state.mdf["narrow"], grown)
+    w = np.asarray(state.mdf["wide"], np.float64)
+    act = w > 0
+    moved_mdf = splat_to_grid(grid.poses[act] - d, w[act], grown)
+    state.mdf["wide"] = moved_mdf / moved_mdf.sum()
+    state.grid = grown
+    return d
 
 
 # ----------------------------------------------------------------------- the pose grid
