@@ -166,8 +166,8 @@ class MdfStep:
     prior of weight ``prior(rig, scale_index, settings)``; then both keep
     the weights above ``mdf_threshold * max`` and those joined to them on
     the lattice (:func:`dualdeblur.solve.mdf.connected_tail`), the grid
-    shrinks to the dilated support of both MDFs (:func:`carry`) and both MDFs are centred on
-    the identity pose (:func:`centre_mdfs`).
+    shrinks to the dilated support of both MDFs (:func:`carry`) and both
+    MDFs are centred on the identity pose (:func:`centre_mdfs`).
 
     Attributes
     ----------
@@ -265,9 +265,9 @@ def latent_blur(op: LensBlur):
 
 
 # ----------------------------------------------------------------------- the global pose
-def _warp_views(state: State, pose, interpolation: int) -> None:
-    """Warp both latent images (``interpolation``), depth maps and their masks (nearest)."""
-    for k in LENSES:
+def _warp_views(state: State, pose, interpolation: int, lenses=LENSES) -> None:
+    """Warp the latent images (``interpolation``), depth maps and their masks (nearest)."""
+    for k in lenses:
         op = lens_operator(state, k, np.asarray(pose, np.float64)[None, :], np.ones(1), cache=True)
         img = np.ascontiguousarray(state.latent[k], np.float32)
         state.latent[k] = np.clip(op.warp(img, 0, interpolation), 0, 1).reshape(img.shape)
@@ -363,30 +363,23 @@ def register_wide(state: State, probe: float = 0.01) -> np.ndarray:
     across = np.array([-u[1], u[0]])  # (x, y): positive m = the wide view sits that way
     ratio = state.rig.wide.focal_px / state.rig.narrow.focal_px
     target = -m * state.scale * ratio * across  # wide pixels at the state's scale
-    img = np.ascontiguousarray(grey(state.latent["wide"]), np.float64)
+    img = np.ascontiguousarray(grey(state.latent["wide"]), np.float32)
+    ref = img.astype(np.float64)
     jac = np.empty((2, 2))
     for i in range(2):
         pose = np.zeros((1, 3))
         pose[0, i] = probe
         op = lens_operator(state, "wide", pose, np.ones(1), cache=False)
-        moved = op.warp(img.astype(np.float32), 0, cv2.INTER_LINEAR).reshape(img.shape)
-        jac[:, i] = np.asarray(cv2.phaseCorrelate(img, moved.astype(np.float64))[0]) / probe
+        moved = op.warp(img, 0, cv2.INTER_LINEAR).reshape(img.shape).astype(np.float64)
+        jac[:, i] = np.asarray(cv2.phaseCorrelate(ref, moved)[0]) / probe
     d = np.zeros(3)
     d[:2] = np.linalg.solve(jac, target)
-    op = lens_operator(state, "wide", d[None, :], np.ones(1), cache=False)
-    lat = np.ascontiguousarray(state.latent["wide"], np.float32)
-    state.latent["wide"] = np.clip(op.warp(lat, 0, cv2.INTER_CUBIC), 0, 1).reshape(lat.shape)
-    state.depth["wide"] = op.warp(state.depth["wide"], 0, cv2.INTER_NEAREST)
-    mask = state.depth_wide_measured.astype(np.float32)
-    state.depth_wide_measured = op.warp(mask, 0, cv2.INTER_NEAREST) > 0.5
+    _warp_views(state, d, cv2.INTER_CUBIC, lenses=("wide",))
     grid = state.grid
     shift = np.rint(-d / grid.step).astype(np.int64)
     grown = PoseGrid(grid.step, np.unique(np.vstack([grid.indices, grid.indices + shift]), axis=0))
     state.mdf["narrow"] = resplat(grid, state.mdf["narrow"], grown)
-    w = np.asarray(state.mdf["wide"], np.float64)
-    act = w > 0
-    moved_mdf = splat_to_grid(grid.poses[act] - d, w[act], grown)
-    state.mdf["wide"] = moved_mdf / moved_mdf.sum()
+    state.mdf["wide"] = resplat(grid, state.mdf["wide"], grown, offset=-d)
     state.grid = grown
     return d
 
@@ -415,11 +408,15 @@ def carry(grid: PoseGrid, mdfs, step, bounds, settings: Settings) -> PoseGrid:
         threshold = min(0.99, threshold * 1.5)  # < 1: the heaviest pose always stays
 
 
-def resplat(grid: PoseGrid, w, new_grid: PoseGrid) -> np.ndarray:
-    """An MDF on ``grid`` moved onto ``new_grid`` (bilinear splat, mass 1)."""
+def resplat(grid: PoseGrid, w, new_grid: PoseGrid, offset=None) -> np.ndarray:
+    """An MDF on ``grid`` moved onto ``new_grid`` (bilinear splat, mass 1).
+
+    ``offset`` (3,) radians, optional: every pose moves by it first.
+    """
     w = np.asarray(w, np.float64)
     act = w > 0
-    out = splat_to_grid(grid.poses[act], w[act], new_grid)
+    poses = grid.poses[act] if offset is None else grid.poses[act] + np.asarray(offset)
+    out = splat_to_grid(poses, w[act], new_grid)
     s = out.sum()
     return out / s if s > 0 else new_grid.delta()
 
