@@ -331,7 +331,7 @@ def centre_output(state: State) -> np.ndarray:
     """
     c = state.mdf["narrow"] @ state.grid.poses
     if np.any(c):
-        _warp_views(state, c, cv2.INTER_LANCZOS4)
+        _warp_views(state, c, cv2.INTER_CUBIC)
     return c
 
 
@@ -374,7 +374,7 @@ def register_wide(state: State, probe: float = 0.01) -> np.ndarray:
         jac[:, i] = np.asarray(cv2.phaseCorrelate(ref, moved)[0]) / probe
     d = np.zeros(3)
     d[:2] = np.linalg.solve(jac, target)
-    _warp_views(state, d, cv2.INTER_LANCZOS4, lenses=("wide",))
+    _warp_views(state, d, cv2.INTER_CUBIC, lenses=("wide",))
     grid = state.grid
     shift = np.rint(-d / grid.step).astype(np.int64)
     grown = PoseGrid(grid.step, np.unique(np.vstack([grid.indices, grid.indices + shift]), axis=0))
