@@ -180,11 +180,7 @@ def deblur(
         for it in range(1, n_iter + 1):
             last = state.scale_index == 1 and it > n_iter - settings.rgb_iterations
             state.rgb = last and not final_pass
-            late = state.scale_index == 1 and it >= n_iter - settings.rgb_iterations
-            if late and settings.late_keep_gradients is not None:
-                run(STAGES, it, n_iter, replace(step_settings, keep_gradients=settings.late_keep_gradients))
-            else:
-                run(STAGES, it, n_iter, step_settings)
+            run(STAGES, it, n_iter, step_settings)
     if final_pass:  # the MDFs of the working scale, one depth and one RGB latent step
         state = _start_scale(state, images, rig, 1, 1.0, settings, steps)
         state.rgb = True

@@ -80,9 +80,6 @@ class Settings:
     keep_gradients : float in (0, 1]
         The MDF step uses only this share of the latent image's gradients,
         the strongest (Cho & Lee 2009).
-    late_keep_gradients : float in (0, 1] or None
-        ``keep_gradients`` of the MDF steps of the finest scale's last
-        ``rgb_iterations + 1`` iterations; None: ``keep_gradients``.
     mdf_max_pixels : int
         Pixels (a uniform random subset) the MDF step fits.
     mdf_tikhonov : float
@@ -138,7 +135,6 @@ class Settings:
     tv_weight_intermediate: float = INTERMEDIATE_TV_WEIGHT
     final_tv_weight_intermediate: float = TV_WEIGHT
     keep_gradients: float = 0.1
-    late_keep_gradients: float | None = None
     mdf_max_pixels: int = 20000
     mdf_tikhonov: float = TIKHONOV_WEIGHT
     mdf_threshold: float = TIKHONOV_THRESHOLD
