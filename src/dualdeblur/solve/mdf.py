@@ -58,8 +58,6 @@ TIKHONOV_THRESHOLD = 0.05
 TAIL_THRESHOLD = 0.02
 #: Base of the DL-prior weight schedule: ``alpha = 5^((9-i)/2)`` at scale ``i`` (S2f).
 ALPHA_BASE = 5.0
-#: Pixels the kept gradients' mask is grown by (measurement; 1 was measured too).
-EDGE_DILATION = 2
 
 
 def prior_weight(scale_index: int, base: float = ALPHA_BASE) -> float:
@@ -193,8 +191,7 @@ def mdf_system(
     if keep_gradients < 1:
         mag = np.hypot(gl[..., 0], gl[..., 1])
         thr = np.quantile(mag, 1.0 - keep_gradients)
-        mask = ndimage.binary_dilation(mag >= thr, iterations=EDGE_DILATION)
-        gl = np.where(mask[..., None], gl, 0.0).astype(np.float32)
+        gl = np.where((mag >= thr)[..., None], gl, 0.0).astype(np.float32)
     if pixels is None:
         pixels = sample_pixels(gl.shape[:2], max_pixels=max_pixels, border=border, rng=rng)
     if len(pixels) == 0:
