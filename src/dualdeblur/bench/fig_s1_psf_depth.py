@@ -160,7 +160,8 @@ def psf_depth(
         ax.set_ylabel("PSNR (dB)")
         lo = min(r[4] for r in drows)
         ax.set_ylim(max(0.0, lo - 3), None)
-        ax.legend(fontsize=8)
+        # the legend below the axes: inside, it covers the highest bars
+        ax.legend(fontsize=8, ncol=len(labels), loc="upper center", bbox_to_anchor=(0.5, -0.1))
         ax.set_title(
             f"Fig. S1(d): non-blind, true MDF and COR; true vs constant depth\n"
             f"{scene}, narrow lens, {exp.config}, {exp.size[0]}x{exp.size[1]}",
