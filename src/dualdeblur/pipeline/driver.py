@@ -152,15 +152,13 @@ def deblur(
     scales = settings.blind_scales(rig)
     final_pass = scales[-1] < 1.0
 
-    def run(names, it, n_iter, step_settings, register=False):
+    def run(names, it, n_iter, step_settings):
         state.info = {}
         rec = {"scale": state.scale_index, "iteration": it, "size": state.rig.narrow.shape}
         for name, fn in steps.items():
             rec[f"t_{name}"] = 0.0
             if fn is None or name not in names:
                 continue
-            if register and name == "latent":
-                register_wide(state)
             t = time.perf_counter()
             fn(state, step_settings)
             rec[f"t_{name}"] = dt = time.perf_counter() - t
@@ -182,21 +180,16 @@ def deblur(
         for it in range(1, n_iter + 1):
             last = state.scale_index == 1 and it > n_iter - settings.rgb_iterations
             state.rgb = last and not final_pass
-            run(
-                STAGES,
-                it,
-                n_iter,
-                step_settings,
-                register=not final_pass and state.scale_index == 1 and it == n_iter,
-            )
+            run(STAGES, it, n_iter, step_settings)
     if final_pass:  # the MDFs of the working scale, one depth and one RGB latent step
         state = _start_scale(state, images, rig, 1, 1.0, settings, steps)
         state.rgb = True
         final = settings.for_scale(1, rig)
         if settings.final_pass_latent_iter is not None:
             final = replace(final, latent_max_iter=settings.final_pass_latent_iter)
-        run(("depth", "latent"), 1, 1, final, register=True)
+        run(("depth", "latent"), 1, 1, final)
     t = time.perf_counter()
+    register_wide(state)
     c = centre_output(state)
     timings["centre"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_start
