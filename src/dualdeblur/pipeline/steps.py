@@ -181,42 +181,21 @@ class MdfStep:
         grid = state.grid
         alpha = self.prior(state.rig, state.scale_index, settings)
         mdfs = {}
-        import os
-        beta = float(os.environ.get("DD_COV", "0"))
-        eta_env = os.environ.get("DD_ETA", "auto")
         for k, other in (("narrow", "wide"), ("wide", "narrow")):
             op = lens_operator(state, k, grid.poses, state.mdf[k], cache=False)
-            cov = 0.0
-            if beta > 0:
-                def estimate_sigma(img):  # Immerkaer 1996
-                    m = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float64)
-                    r = cv2.filter2D(np.asarray(img, np.float64), -1, m)[1:-1, 1:-1]
-                    return np.sqrt(np.pi / 2) * np.abs(r).mean() / 6.0
-                from ..solve.mdf import image_gradients
-                b = state.blurred_grey[k]
-                eta = float(estimate_sigma(b)) if eta_env == "auto" else float(eta_env)
-                g = image_gradients(grey(state.latent[k])).astype(np.float64)
-                lam = settings.tv_weight_intermediate
-                ke = float(np.sum(np.asarray(state.mdf[k], float) ** 2))
-                mag = np.hypot(g[..., 0], g[..., 1])
-                var = eta**2 / (ke + lam / (mag + 1e-3))
-                cov = beta * 2.0 * float(var.sum())
-                state.info[f"cov_{k}"] = (eta, cov)
-
             mdfs[k], state.info[f"mdf_{k}"] = estimate_mdf(
                 op,
                 grey(state.latent[k]),
                 state.blurred_grey[k],
-                keep_gradients=float(os.environ.get("DD_KEEP", settings.keep_gradients)),
+                keep_gradients=settings.keep_gradients,
                 prior=mdfs.get(other, state.mdf[other]),
                 alpha=alpha,
                 x0=state.mdf[k],
-                tikhonov=float(os.environ.get("DD_TIK", settings.mdf_tikhonov)),
+                tikhonov=settings.mdf_tikhonov,
                 threshold=settings.mdf_tail_threshold,
                 max_pixels=settings.mdf_max_pixels,
                 border=MDF_BORDER,
                 rng=settings.seed,
-                covariance=cov,
             )
         for k in LENSES:
             state.mdf[k] = connected_tail(grid.indices, mdfs[k], settings.mdf_threshold)

@@ -188,21 +188,7 @@ def mdf_system(
     gb = image_gradients(blurred)
     if not 0 < keep_gradients <= 1:
         raise ValueError(f"keep_gradients must be in (0, 1], got {keep_gradients}")
-    import os
-    rows_radius = int(os.environ.get("DD_ROWS_R", "-1"))
-    if keep_gradients < 1 and rows_radius >= 0 and pixels is None:
-        mag = np.hypot(gl[..., 0], gl[..., 1])
-        mask = mag >= np.quantile(mag, 1.0 - keep_gradients)
-        if rows_radius > 0:
-            mask = ndimage.binary_dilation(mask, iterations=rows_radius)
-        if border:
-            mask[:border] = mask[-border:] = False
-            mask[:, :border] = mask[:, -border:] = False
-        idx = np.flatnonzero(mask)
-        if idx.size > max_pixels:
-            idx = np.sort(np.random.default_rng(rng).choice(idx, size=max_pixels, replace=False))
-        pixels = idx.astype(np.int64)
-    elif keep_gradients < 1:
+    if keep_gradients < 1:
         mag = np.hypot(gl[..., 0], gl[..., 1])
         thr = np.quantile(mag, 1.0 - keep_gradients)
         gl = np.where((mag >= thr)[..., None], gl, 0.0).astype(np.float32)
@@ -334,7 +320,6 @@ def estimate_mdf(
     max_pixels: int = 20000,
     border: int = 0,
     rng=None,
-    covariance: float = 0.0,
 ) -> tuple[np.ndarray, dict]:
     """One MDF step (Eq. S11 with a Tikhonov term): the MDF of one lens given its latent image.
 
@@ -385,8 +370,6 @@ def estimate_mdf(
         C = C + alpha * np.eye(n)
         d = d + alpha * prior
     C = C + (tikhonov * float(np.trace(C)) / n) * np.eye(n)
-    if covariance > 0:
-        C = C + covariance * np.eye(n)
     w, info = nonneg_lasso_gram(C, d, lam=0.0, x0=x0)
     if w.max(initial=0.0) > 0:
         w = np.where(w >= threshold * w.max(), w, 0.0)
