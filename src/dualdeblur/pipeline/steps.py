@@ -181,7 +181,6 @@ class MdfStep:
         grid = state.grid
         alpha = self.prior(state.rig, state.scale_index, settings)
         mdfs = {}
-        import os
         for k, other in (("narrow", "wide"), ("wide", "narrow")):
             op = lens_operator(state, k, grid.poses, state.mdf[k], cache=False)
             mdfs[k], state.info[f"mdf_{k}"] = estimate_mdf(
@@ -197,7 +196,6 @@ class MdfStep:
                 max_pixels=settings.mdf_max_pixels,
                 border=MDF_BORDER,
                 rng=settings.seed,
-                previous=state.mdf[k] if os.environ.get("DD_RESID") and state.scale_index <= int(os.environ.get("DD_RESID")) else None,
             )
         for k in LENSES:
             state.mdf[k] = connected_tail(grid.indices, mdfs[k], settings.mdf_threshold)

@@ -162,7 +162,6 @@ def mdf_system(
     max_pixels: int = 20000,
     border: int = 0,
     rng=None,
-    previous=None,
 ):
     """Gram system of the MDF step on gradients.
 
@@ -189,14 +188,10 @@ def mdf_system(
     gb = image_gradients(blurred)
     if not 0 < keep_gradients <= 1:
         raise ValueError(f"keep_gradients must be in (0, 1], got {keep_gradients}")
-    weak = None
     if keep_gradients < 1:
         mag = np.hypot(gl[..., 0], gl[..., 1])
         thr = np.quantile(mag, 1.0 - keep_gradients)
-        strong = (mag >= thr)[..., None]
-        if previous is not None:
-            weak = np.where(strong, 0.0, gl).astype(np.float32)
-        gl = np.where(strong, gl, 0.0).astype(np.float32)
+        gl = np.where((mag >= thr)[..., None], gl, 0.0).astype(np.float32)
     if pixels is None:
         pixels = sample_pixels(gl.shape[:2], max_pixels=max_pixels, border=border, rng=rng)
     if len(pixels) == 0:
@@ -205,9 +200,6 @@ def mdf_system(
     m, _, n = A.shape
     A = A.reshape(m * 2, n).astype(np.float64)
     bvec = gb.reshape(-1, 2)[pixels].reshape(-1).astype(np.float64)
-    if weak is not None:
-        Aw = op.columns(weak, pixels).reshape(m * 2, n).astype(np.float64)
-        bvec = bvec - Aw @ np.asarray(previous, np.float64)
     total = float(np.sum(gb.astype(np.float64) ** 2))
     part = float(np.sum(bvec**2))
     s = total / part if part > 0 else 1.0
@@ -328,7 +320,6 @@ def estimate_mdf(
     max_pixels: int = 20000,
     border: int = 0,
     rng=None,
-    previous=None,
 ) -> tuple[np.ndarray, dict]:
     """One MDF step (Eq. S11 with a Tikhonov term): the MDF of one lens given its latent image.
 
@@ -374,7 +365,6 @@ def estimate_mdf(
         max_pixels=max_pixels,
         border=border,
         rng=rng,
-        previous=previous,
     )
     if prior is not None and alpha > 0:
         C = C + alpha * np.eye(n)
