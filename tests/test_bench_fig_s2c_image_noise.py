@@ -4,7 +4,7 @@ import csv
 
 import pytest
 
-from dualdeblur.bench import image_noise
+from dualdeblur.bench import harness, image_noise
 
 
 def test_image_noise_quick(tmp_path):
@@ -23,6 +23,20 @@ def test_image_noise_quick(tmp_path):
         # noise of 5 grey levels costs the blurred input PSNR
         assert set(p) == {0.0, 5.0} and p[0.0] > p[5.0] + 0.2
     assert res["figure"].read_bytes()[:4] == b"\x89PNG"
+
+
+def test_image_noise_records_the_added_noise_in_the_truth(tmp_path, monkeypatch):
+    # the oracle's prior weight follows truth.info["noise_sigma_255"]
+    seen = []
+    original = harness.METHODS["blurred"]
+
+    def recording(capture, settings):
+        seen.append(capture.truth.info["noise_sigma_255"])
+        return original(capture, settings)
+
+    monkeypatch.setitem(harness.METHODS, "blurred", recording)
+    image_noise(tmp_path / "n", quick=True, methods=("blurred",), sigmas=(0.0, 3.0))
+    assert seen == [0.0, 3.0]
 
 
 def test_image_noise_refuses_bad_arguments(tmp_path):

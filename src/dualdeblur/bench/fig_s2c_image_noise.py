@@ -80,7 +80,9 @@ def image_noise(
                     )
                     for k in LENSES
                 }
-                cap = replace(clean, **noisy)
+                # the truth records the noise added, as the oracle's weight follows it
+                info = {**clean.truth.info, "noise_sigma_255": float(sigma)}
+                cap = replace(clean, truth=replace(clean.truth, info=info), **noisy)
                 for name, fn in fns.items():
                     est = run_methods(cap, {name: fn}, settings=settings)[name]
                     for (lens, metric), v in score(cap, est).items():
