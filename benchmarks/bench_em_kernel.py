@@ -33,12 +33,14 @@ borders are unobserved):
 The GSM (4 zero-mean components) is fitted by EM to the derivatives of
 ``skimage.data.camera`` (not one of the pairs). ``eta`` is the bench's
 noise, 1/255 (``--eta-scale`` multiplies it). ``--c2f N`` adds EM from
-scratch over ``N`` scales (``em-c2f``, :func:`em_coarse_to_fine`).
+scratch over ``N`` scales (``em-c2f``, :func:`em_coarse_to_fine`;
+``--trace`` prints its kernel's ``sum k^2`` at each scale, and the same
+from the true kernel resized to that scale).
 
 Usage::
 
     python benchmarks/bench_em_kernel.py [--pairs motorcycle,astronaut,coffee]
-        [--seeds 0,1] [--iterations 15] [--eta-scale 1] [--c2f N]
+        [--seeds 0,1] [--iterations 15] [--eta-scale 1] [--c2f N [--trace]]
 """
 
 from __future__ import annotations
@@ -145,13 +147,17 @@ def em_kernel(blurred: np.ndarray, k0: np.ndarray, gsm, eta: float, iterations: 
     return k
 
 
-def em_coarse_to_fine(blurred, radius: int, gsm, eta: float, iterations: int, n_scales: int):
+def em_coarse_to_fine(
+    blurred, radius: int, gsm, eta: float, iterations: int, n_scales: int, truth=None
+):
     """EM from scratch, coarse to fine (Levin et al. 2011's schedule), as an alternative start.
 
     Scales ``(1/sqrt 2)^i``, ``i = n_scales - 1 .. 0``; at the coarsest a
     3x3 kernel with a Gaussian bump (sigma 0.5 px), then at each scale
     ``iterations`` EM updates, the kernel enlarged to the next scale's
     radius (area-resized, normalised), the noise ``eta`` times the scale.
+    With the ``truth`` kernel, print per scale ``sum k^2`` before and after
+    the updates, from the estimate and from the truth resized to the scale.
     """
     h, w = blurred.shape
     k = None
@@ -166,7 +172,17 @@ def em_coarse_to_fine(blurred, radius: int, gsm, eta: float, iterations: int, n_
             k = cv2.resize(k, (size, size), interpolation=cv2.INTER_LINEAR).clip(0, None)
         k = k / k.sum()
         b = cv2.resize(blurred, (round(w * s), round(h * s)), interpolation=cv2.INTER_AREA)
+        k0 = k
         k = em_kernel(b, k, gsm, eta * s, iterations, np.random.default_rng(i))
+        if truth is not None:
+            kt = cv2.resize(truth, (size, size), interpolation=cv2.INTER_AREA)
+            kt /= kt.sum()
+            kte = em_kernel(b, kt, gsm, eta * s, iterations, np.random.default_rng(i))
+            print(
+                f"  scale {s:.3f} ({size}x{size}): sum k^2 {np.sum(k0**2):.3f} -> "
+                f"{np.sum(k**2):.3f}; from the truth {np.sum(kt**2):.3f} -> {np.sum(kte**2):.3f}",
+                flush=True,
+            )
     return k
 
 
@@ -192,6 +208,7 @@ def main(argv=None) -> int:
     p.add_argument("--iterations", type=int, default=15)
     p.add_argument("--eta-scale", type=float, default=1.0)
     p.add_argument("--c2f", type=int, default=0, metavar="N", help="EM from scratch, N scales")
+    p.add_argument("--trace", action="store_true", help="--c2f: sum k^2 per scale")
     args = p.parse_args(argv)
     gsm = fit_gsm()
     print("GSM weights", np.round(gsm[0], 3), "std", np.round(np.sqrt(gsm[1]), 4), flush=True)
@@ -220,7 +237,13 @@ def main(argv=None) -> int:
             kernels = {"true": k_true, "dl-bmd": k_dl, "em": k_em, "em@truth": k_emt}
             if args.c2f:
                 kernels["em-c2f"] = em_coarse_to_fine(
-                    b, r, gsm, eta, max(3, args.iterations // 2), args.c2f
+                    b,
+                    r,
+                    gsm,
+                    eta,
+                    max(3, args.iterations // 2),
+                    args.c2f,
+                    truth=k_true if args.trace else None,
                 )
             for label, k in kernels.items():
                 pl, al, sh = score(b, k, sharp)
