@@ -41,6 +41,7 @@ Usage::
 
     python benchmarks/bench_em_kernel.py [--pairs motorcycle,astronaut,coffee]
         [--seeds 0,1] [--iterations 15] [--eta-scale 1] [--c2f N [--trace]]
+        [--samples S] [--oracle-prior]
 """
 
 from __future__ import annotations
@@ -72,10 +73,14 @@ BLUR_PX = 15.0
 ROWS = 6000
 
 
-def fit_gsm(n_comp: int = 4, iters: int = 200):
-    """Zero-mean Gaussian scale mixture of a held-out image's derivatives: (weights, variances)."""
-    img = skdata.camera().astype(np.float64) / 255.0
-    img = cv2.resize(img, (370, 370), interpolation=cv2.INTER_AREA)
+def fit_gsm(img: np.ndarray | None = None, n_comp: int = 4, iters: int = 200):
+    """Zero-mean Gaussian scale mixture of an image's derivatives: (weights, variances).
+
+    ``img`` None: the held-out ``skimage.data.camera`` at 370x370.
+    """
+    if img is None:
+        img = skdata.camera().astype(np.float64) / 255.0
+        img = cv2.resize(img, (370, 370), interpolation=cv2.INTER_AREA)
     g = np.concatenate([np.diff(img, axis=1).ravel(), np.diff(img, axis=0).ravel()])
     pi = np.full(n_comp, 1.0 / n_comp)
     var = np.logspace(-6, -1, n_comp)
@@ -101,8 +106,18 @@ def derivatives(b: np.ndarray) -> list[np.ndarray]:
     return [b[:, 1:] - b[:, :-1], b[1:, :] - b[:-1, :]]
 
 
-def em_kernel(blurred: np.ndarray, k0: np.ndarray, gsm, eta: float, iterations: int, rng):
-    """EM updates of a uniform kernel from ``k0`` (module docstring)."""
+def em_kernel(
+    blurred: np.ndarray, k0: np.ndarray, gsm, eta: float, iterations: int, rng, samples: int = 0
+):
+    """EM updates of a uniform kernel from ``k0`` (module docstring).
+
+    ``samples > 0``: Monte-Carlo EM instead of the diagonal covariance. The
+    E-step draws that many exact samples of the Gaussian posterior
+    (perturb-and-MAP, Papandreou & Yuille 2010: ``(A^T A + eta^2 W) x =
+    A^T (y + eta e1) + eta^2 W^(1/2) e2``), the GSM weights use their mean
+    square, and the M-step's ``X^T X`` is their mean (the latent image's
+    covariance at every lag, not only at 0).
+    """
     pi, var = gsm
     k = k0 / k0.sum()
     r = k.shape[0] // 2
@@ -119,7 +134,7 @@ def em_kernel(blurred: np.ndarray, k0: np.ndarray, gsm, eta: float, iterations: 
             rhs = A.adjoint(A.embed(y))
             mu = np.zeros(A.shape) if mus[i] is None else mus[i]
             c = np.full(A.shape, var.max())
-            for _ in range(3):  # E-step: weights, mean, variance
+            for step in range(3):  # E-step: weights, mean, variance
                 w = gsm_weights(mu**2 + c, pi, var)
                 mu, _ = conjugate_gradient(
                     lambda v, w=w, A=A: A.adjoint(A.forward(v)) + eta2 * w * v,
@@ -129,16 +144,37 @@ def em_kernel(blurred: np.ndarray, k0: np.ndarray, gsm, eta: float, iterations: 
                     tol=1e-4,
                 )
                 c = eta2 / (diag + eta2 * w)
+                draws = []
+                for _ in range(samples if step == 2 else 0):
+                    e1 = rng.standard_normal(y.shape)
+                    e2 = rng.standard_normal(A.shape)
+                    b_s = A.adjoint(A.embed(y + np.sqrt(eta2) * e1)) + eta2 * np.sqrt(w) * e2
+                    x_s, _ = conjugate_gradient(
+                        lambda v, w=w, A=A: A.adjoint(A.forward(v)) + eta2 * w * v,
+                        b_s,
+                        mu,
+                        max_iter=40,
+                        tol=1e-4,
+                    )
+                    draws.append(x_s)
+                if draws:
+                    c = np.mean([(x_s - mu) ** 2 for x_s in draws], axis=0)
             mus[i] = mu
             # M-step rows: a random subset of the observed pixels (enlarged coordinates)
             h, wd = y.shape
             n = min(ROWS, h * wd)
             flat = rng.choice(h * wd, size=n, replace=False)
             py, px = flat // wd + r, flat % wd + r
-            m32 = mu.astype(np.float32)
-            X = m32[py[:, None] - taps[0][None, :], px[:, None] - taps[1][None, :]]
+            rows = (py[:, None] - taps[0][None, :], px[:, None] - taps[1][None, :])
+            X = mu.astype(np.float32)[rows]
             s = (h * wd) / n
-            C += s * (X.T @ X).astype(np.float64) + float(c[r:-r, r:-r].sum()) * np.eye(len(C))
+            if samples:
+                for x_s in draws:
+                    Xs = x_s.astype(np.float32)[rows]
+                    C += (s / samples) * (Xs.T @ Xs).astype(np.float64)
+            else:
+                C += s * (X.T @ X).astype(np.float64)
+                C += float(c[r:-r, r:-r].sum()) * np.eye(len(C))
             d += s * (X.T @ y.ravel()[flat].astype(np.float32)).astype(np.float64)
         kv, _ = nonneg_lasso_gram(C, d, x0=k.ravel())
         if kv.sum() <= 0:
@@ -209,6 +245,10 @@ def main(argv=None) -> int:
     p.add_argument("--eta-scale", type=float, default=1.0)
     p.add_argument("--c2f", type=int, default=0, metavar="N", help="EM from scratch, N scales")
     p.add_argument("--trace", action="store_true", help="--c2f: sum k^2 per scale")
+    p.add_argument("--samples", type=int, default=0, help="Monte-Carlo EM with this many draws")
+    p.add_argument(
+        "--oracle-prior", action="store_true", help="the GSM fitted on each pair's sharp left view"
+    )
     args = p.parse_args(argv)
     gsm = fit_gsm()
     print("GSM weights", np.round(gsm[0], 3), "std", np.round(np.sqrt(gsm[1]), 4), flush=True)
@@ -217,6 +257,9 @@ def main(argv=None) -> int:
         left, right, rig, _ = make_pair(name, (370, 250))
         lens = rig.narrow
         sharp = grey(left).astype(np.float64)
+        if args.oracle_prior:
+            gsm = fit_gsm(sharp)
+            print(name, "GSM std", np.round(np.sqrt(gsm[1]), 4), flush=True)
         for seed in [int(s) for s in args.seeds.split(",")]:
             k_true = shake_kernel(rig, BLUR_PX, seed)
             r = k_true.shape[0] // 2
@@ -230,9 +273,13 @@ def main(argv=None) -> int:
             k_dl /= k_dl.sum()
             b = grey(bl).astype(np.float64)
             t = time.perf_counter()
-            k_em = em_kernel(b, k_dl, gsm, eta, args.iterations, np.random.default_rng(0))
+            k_em = em_kernel(
+                b, k_dl, gsm, eta, args.iterations, np.random.default_rng(0), args.samples
+            )
             t_em = time.perf_counter() - t
-            k_emt = em_kernel(b, k_true, gsm, eta, args.iterations, np.random.default_rng(0))
+            k_emt = em_kernel(
+                b, k_true, gsm, eta, args.iterations, np.random.default_rng(0), args.samples
+            )
             parts = [f"{name} seed {seed}"]
             kernels = {"true": k_true, "dl-bmd": k_dl, "em": k_em, "em@truth": k_emt}
             if args.c2f:
