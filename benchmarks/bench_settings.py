@@ -6,7 +6,8 @@ is simulated once (``dualdeblur.bench.make_capture``) and deblurred blind
 (``Settings`` fields; the MDF step's ``seed`` is the capture's). Per run it
 prints the wall time of the deblurring and the gains over the blurred input
 (dB, narrow / wide) in PSNR, aligned PSNR and pose-aligned PSNR, the SSIM
-change and the narrow depth RMSE; at the end the mean gains per settings.
+change and the narrow depth RMSE (and that of the blurred pair); at the end
+the mean gains per settings.
 
 To compare code instead of settings, run the same command with another
 checkout first on ``PYTHONPATH`` (e.g. ``PYTHONPATH=../old/src python
@@ -92,7 +93,8 @@ def main(argv=None) -> int:
                 f"aligned {g['psnr_aligned'][0]:+.2f}/{g['psnr_aligned'][1]:+.2f} "
                 f"pose-aligned {g['psnr_pose_aligned'][0]:+.2f}/{g['psnr_pose_aligned'][1]:+.2f} "
                 f"SSIM {g['ssim'][0]:+.3f}/{g['ssim'][1]:+.3f} "
-                f"depth RMSE {s[('narrow', 'depth_rmse')]:.3f} m",
+                f"depth RMSE {s[('narrow', 'depth_rmse')]:.3f} m "
+                f"(blurred pair {base[('narrow', 'depth_rmse')]:.3f})",
                 flush=True,
             )
     for i, text in enumerate(args.settings):

@@ -369,4 +369,4 @@ def test_a_misregistered_pair_gets_deblurs_warning_with_its_name(
     assert meta["depth_trusted"] is False
     px = meta["depth_misregistration_px"]
     assert err == depth_warning(px, command="batch", capture="cap0") + "\n"
-    assert err.startswith("dualdeblur batch: warning: cap0: the deblurred views are ")
+    assert err.startswith("dualdeblur batch: warning: cap0: the deblurred views were ")

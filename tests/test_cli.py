@@ -451,7 +451,7 @@ def test_deblur_warns_when_the_views_are_misregistered(capture, tmp_path, capsys
     rc, _, err = run(["deblur", str(cap), "-o", str(out), *QUICK], capsys)
     assert rc == 0, err
     assert re.fullmatch(
-        r"dualdeblur deblur: warning: the deblurred views are \d+\.\d px apart across the "
+        r"dualdeblur deblur: warning: the deblurred views were \d+\.\d px apart across the "
         r"baseline, .* so the depth maps may be wrong\. Check .* rig file\.\n",
         err,
     ), err

@@ -475,6 +475,27 @@ def test_bad_inputs():
         deblur(cap.narrow, cap.wide[..., :2], cap.rig)
 
 
+def test_views_at_different_poses_get_their_depth_from_the_registered_pair():
+    """A wide view moved across the baseline: the depth is estimated again after the registration.
+
+    The returned depth is that of the written (registered) pair, and the depth
+    check still reports the offset the views had.
+    """
+    cap = _capture()
+    s = Settings(n_scales=2, iterations=2, max_blur_px=6, seed=0)
+    for rows, rerun in ((0, False), (3, True)):  # 3 wide px = 6 narrow px across the baseline
+        res = deblur(cap.narrow, np.roll(cap.wide, rows, axis=0), cap.rig, settings=s)
+        written = estimate_depth(grey(res.narrow), grey(res.wide), cap.rig)
+        rel = np.median(np.abs(res.depth_narrow - written.narrow) / written.narrow)
+        assert res.depth_trusted is not rerun
+        assert abs(written.cross_baseline_px) < 1.0
+        if rerun:
+            assert abs(res.depth_misregistration_px) > 4.0
+            assert rel < 0.01, rel
+        else:
+            assert rel > 0  # the depth of the alternation's last depth step, not re-estimated
+
+
 def test_register_wide_cancels_the_offset_across_the_baseline():
     """The wide result, off the stereo geometry by a tilt, comes back onto it; its MDF moves."""
     cap = _capture()

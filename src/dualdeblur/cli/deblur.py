@@ -207,12 +207,13 @@ def depth_warning(
     """
     about = f"{capture}: " if capture else ""
     return (
-        f"dualdeblur {command}: warning: {about}the deblurred views are "
+        f"dualdeblur {command}: warning: {about}the deblurred views were "
         f"{abs(misregistration_px):.1f} px apart across the baseline, where a stereo pair "
         "agrees: they sit at different camera poses (unequal exposure windows do this: each "
-        "view sits at the mean pose of its own window), and the part of that offset along "
-        "the baseline is read as disparity, so the depth maps may be wrong. Check the "
-        "exposure windows and the baseline in the rig file."
+        "view sits at the mean pose of its own window). The wide view was moved back across "
+        "the baseline and the depth estimated again, but the part of that offset along the "
+        "baseline cannot be measured and is read as disparity, so the depth maps may be "
+        "wrong. Check the exposure windows and the baseline in the rig file."
     )
 
 

@@ -11,8 +11,13 @@ dilated support is kept, within a scale and from scale to scale. A pair
 larger than ``Settings.max_blind_pixels`` is estimated on the pyramid's levels
 below that size and then deblurred once at full size with the estimated
 MDFs: one depth step and one RGB latent step (the *final pass*).
-At the end the result is moved to the output pose, the narrow lens's mean
-pose (:func:`~dualdeblur.pipeline.steps.centre_output`).
+At the end the wide result is moved back across the baseline onto the
+stereo geometry (:func:`~dualdeblur.pipeline.steps.register_wide`); where
+the last depth step measured the views more than
+:data:`~dualdeblur.solve.depth.MISREGISTRATION_PX` apart (unequal exposure
+windows) the depth step runs once more, on the registered pair. Then the
+result is moved to the output pose, the narrow lens's mean pose
+(:func:`~dualdeblur.pipeline.steps.centre_output`).
 
 The steps are passed in, so that the ablations and the normal-camera
 baseline are the same driver with other steps (:data:`NO_PRIOR`,
@@ -32,6 +37,7 @@ import numpy as np
 from ..camera import LENSES, Rig, check_image_matches
 from ..colour import grey
 from ..poses import pose_grid
+from ..solve.depth import MISREGISTRATION_PX
 from ..solve.latent import shock_filter
 from .checks import ConsistencyError, check_limits, check_pair
 from .settings import Settings
@@ -190,8 +196,18 @@ def deblur(
         run(("depth", "latent"), 1, 1, final)
     t = time.perf_counter()
     register_wide(state)
-    c = centre_output(state)
     timings["centre"] = time.perf_counter() - t
+    m = state.depth_misregistration_px
+    if steps.depth is not None and np.isfinite(m) and abs(m) > MISREGISTRATION_PX:
+        # views at different poses: the depth again, from the registered pair; the
+        # check keeps the offset the views had (its part along the baseline is unknown)
+        t = time.perf_counter()
+        steps.depth(state, settings.for_scale(1, rig))
+        timings["depth"] += time.perf_counter() - t
+        state.depth_misregistration_px = m
+    t = time.perf_counter()
+    c = centre_output(state)
+    timings["centre"] += time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_start
     out = {k: state.latent[k] for k in LENSES}
     for k in LENSES:

@@ -112,7 +112,10 @@ class Result:
         One record per scale and iteration (sizes, times, poses, COR).
     settings : Settings
     depth_misregistration_px : float
-        Pixels of the full-size narrow view; NaN if no depth step measured it.
+        The views' offset across the baseline that the last depth step of the
+        alternation measured (before the wide result was registered, see
+        :attr:`depth_trusted`); pixels of the full-size narrow view; NaN if
+        no depth step measured it.
     depth_confidence : (H, W) float32 ndarray in [0, 1], or None
         How far the narrow depth can be trusted per pixel (the share of
         left-right consistent stereo matches around it; 0 in occlusions, whose
@@ -145,7 +148,10 @@ class Result:
         :data:`dualdeblur.solve.depth.MISREGISTRATION_PX` means they sit at
         different camera poses (unequal exposure windows, a wrong rig file),
         and the part of that shift along the baseline was read as disparity:
-        the depth may be wrong (by as much as that part's disparity). True
-        when it was not measured (no depth step).
+        the depth may be wrong (by as much as that part's disparity). The
+        pipeline then moves the wide result back across the baseline and
+        estimates the depth again from the registered pair, which removes
+        the part across it; the part along it cannot be measured, so the
+        flag stays. True when it was not measured (no depth step).
         """
         return not abs(self.depth_misregistration_px) > MISREGISTRATION_PX
