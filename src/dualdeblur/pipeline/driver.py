@@ -166,14 +166,6 @@ def deblur(
             if fn is None or name not in names:
                 continue
             t = time.perf_counter()
-            m_prev = state.depth_misregistration_px
-            if (
-                name == "depth"
-                and __import__("os").environ.get("DD_REG_LOOP")
-                and np.isfinite(m_prev)
-                and abs(m_prev) > MISREGISTRATION_PX
-            ):
-                register_wide(state)
             fn(state, step_settings)
             rec[f"t_{name}"] = dt = time.perf_counter() - t
             timings[name] += dt
