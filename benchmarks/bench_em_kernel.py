@@ -136,27 +136,25 @@ def em_kernel(
             c = np.full(A.shape, var.max())
             for step in range(3):  # E-step: weights, mean, variance
                 w = gsm_weights(mu**2 + c, pi, var)
-                mu, _ = conjugate_gradient(
-                    lambda v, w=w, A=A: A.adjoint(A.forward(v)) + eta2 * w * v,
-                    rhs,
-                    mu,
-                    max_iter=40,
-                    tol=1e-4,
-                )
+
+                def solve(b, x0, w=w, A=A):
+                    """``(A^T A + eta^2 W) x = b`` by CG from ``x0``."""
+                    return conjugate_gradient(
+                        lambda v: A.adjoint(A.forward(v)) + eta2 * w * v,
+                        b,
+                        x0,
+                        max_iter=40,
+                        tol=1e-4,
+                    )[0]
+
+                mu = solve(rhs, mu)
                 c = eta2 / (diag + eta2 * w)
                 draws = []
                 for _ in range(samples if step == 2 else 0):
                     e1 = rng.standard_normal(y.shape)
                     e2 = rng.standard_normal(A.shape)
                     b_s = A.adjoint(A.embed(y + np.sqrt(eta2) * e1)) + eta2 * np.sqrt(w) * e2
-                    x_s, _ = conjugate_gradient(
-                        lambda v, w=w, A=A: A.adjoint(A.forward(v)) + eta2 * w * v,
-                        b_s,
-                        mu,
-                        max_iter=40,
-                        tol=1e-4,
-                    )
-                    draws.append(x_s)
+                    draws.append(solve(b_s, mu))
                 if draws:
                     c = np.mean([(x_s - mu) ** 2 for x_s in draws], axis=0)
             mus[i] = mu
