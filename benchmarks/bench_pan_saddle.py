@@ -25,7 +25,9 @@ sharp, so the fit is not biased by the blur, and the pan it finds is to be
 compared with where the results sit: the translation (row, column) that
 best registers each written view onto its sharp truth (phase correlation)
 and the difference of the two in narrow pixels (wide minus narrow, the
-wide one scaled by the focal ratio).
+wide one scaled by the focal ratio). It also rolls the written wide view by
+the fitted ``w_z`` about its principal point (:func:`unroll`) and prints
+its plain PSNR gain over the blurred wide view before and after.
 
 Usage::
 
@@ -37,11 +39,14 @@ from __future__ import annotations
 
 import argparse
 
+import cv2
 import numpy as np
 
 from dualdeblur.bench import make_capture
+from dualdeblur.bench.harness import BORDER as SCORE_BORDER
 from dualdeblur.colour import grey
 from dualdeblur.data import load_scene
+from dualdeblur.metrics import psnr
 from dualdeblur.pipeline import Settings, deblur
 from dualdeblur.solve.depth import flow_dis, flow_tvl1, warp_wide_to_narrow
 from dualdeblur.solve.register import translation_shift
@@ -71,6 +76,27 @@ def fit_rotation(narrow, wide, rig, flow) -> np.ndarray:
         s = 1.4826 * np.median(np.abs(res)) + 1e-9
         weight = 1.0 / np.maximum(1.0, np.abs(res) / (1.5 * s))
     return c
+
+
+def unroll(img: np.ndarray, w_z: float, principal_point) -> np.ndarray:
+    """``img`` resampled at ``(x - w_z y, y + w_z x)`` about ``principal_point`` (cubic)."""
+    h, w = img.shape[:2]
+    y, x = np.mgrid[0:h, 0:w].astype(np.float32)
+    xr, yr = x - principal_point[0], y - principal_point[1]
+    maps = ((x - w_z * yr).astype(np.float32), (y + w_z * xr).astype(np.float32))
+    out = cv2.remap(
+        np.ascontiguousarray(img, np.float32),
+        *maps,
+        cv2.INTER_CUBIC,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
+    return np.clip(out, 0.0, 1.0)
+
+
+def _psnr(a, b) -> float:
+    """PSNR with the bench's border cropped."""
+    s = (slice(SCORE_BORDER, -SCORE_BORDER),) * 2
+    return psnr(a[s], b[s])
 
 
 def main(argv=None) -> int:
@@ -118,10 +144,14 @@ def main(argv=None) -> int:
                 }
                 ratio = rig.narrow.focal_px / rig.wide.focal_px
                 rel = off["wide"] * ratio - off["narrow"]
+                base = _psnr(cap.wide, truth.wide)
+                unrolled = unroll(res.wide, fitted[2], rig.wide.principal_point)
                 line += (
                     f"; on the written pair {np.round(fitted * 1e3, 2)} (pan as px "
                     f"{fitted[1] * f:+.2f}); written offsets narrow {np.round(off['narrow'], 2)}, "
-                    f"wide {np.round(off['wide'], 2)}, wide - narrow {np.round(rel, 2)} narrow px"
+                    f"wide {np.round(off['wide'], 2)}, wide - narrow {np.round(rel, 2)} px; "
+                    f"wide plain gain {_psnr(res.wide, truth.wide) - base:+.2f}, unrolled "
+                    f"{_psnr(unrolled, truth.wide) - base:+.2f}"
                 )
             print(line, flush=True)
     return 0
