@@ -26,7 +26,7 @@ compared with where the results sit: the translation (row, column) that
 best registers each written view onto its sharp truth (phase correlation)
 and the difference of the two in narrow pixels (wide minus narrow, the
 wide one scaled by the focal ratio). It also rolls the written wide view by
-the fitted ``w_z`` about its principal point (:func:`unroll`) and prints
+the fitted ``w_z`` about its optical axis (:func:`unroll`) and prints
 its plain PSNR gain over the blurred wide view before and after.
 
 Usage::
@@ -44,6 +44,7 @@ import numpy as np
 
 from dualdeblur.bench import make_capture
 from dualdeblur.bench.harness import BORDER as SCORE_BORDER
+from dualdeblur.blur import LensBlur
 from dualdeblur.colour import grey
 from dualdeblur.data import load_scene
 from dualdeblur.metrics import psnr
@@ -78,19 +79,11 @@ def fit_rotation(narrow, wide, rig, flow) -> np.ndarray:
     return c
 
 
-def unroll(img: np.ndarray, w_z: float, principal_point) -> np.ndarray:
-    """``img`` resampled at ``(x - w_z y, y + w_z x)`` about ``principal_point`` (cubic)."""
-    h, w = img.shape[:2]
-    y, x = np.mgrid[0:h, 0:w].astype(np.float32)
-    xr, yr = x - principal_point[0], y - principal_point[1]
-    maps = ((x - w_z * yr).astype(np.float32), (y + w_z * xr).astype(np.float32))
-    out = cv2.remap(
-        np.ascontiguousarray(img, np.float32),
-        *maps,
-        cv2.INTER_CUBIC,
-        borderMode=cv2.BORDER_REPLICATE,
-    )
-    return np.clip(out, 0.0, 1.0)
+def unroll(img: np.ndarray, w_z: float, rig) -> np.ndarray:
+    """The wide view ``img`` rotated by ``-w_z`` about its optical axis (the lens's own warp)."""
+    inf = np.full(rig.wide.shape, np.inf, np.float32)
+    op = LensBlur.from_rig(rig, "wide", inf, np.array([[0.0, 0.0, -w_z]]), np.ones(1))
+    return np.clip(op.warp(np.ascontiguousarray(img, np.float32), 0, cv2.INTER_CUBIC), 0.0, 1.0)
 
 
 def _psnr(a, b) -> float:
@@ -145,7 +138,7 @@ def main(argv=None) -> int:
                 ratio = rig.narrow.focal_px / rig.wide.focal_px
                 rel = off["wide"] * ratio - off["narrow"]
                 base = _psnr(cap.wide, truth.wide)
-                unrolled = unroll(res.wide, fitted[2], rig.wide.principal_point)
+                unrolled = unroll(res.wide, fitted[2], rig)
                 line += (
                     f"; on the written pair {np.round(fitted * 1e3, 2)} (pan as px "
                     f"{fitted[1] * f:+.2f}); written offsets narrow {np.round(off['narrow'], 2)}, "

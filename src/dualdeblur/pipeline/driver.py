@@ -198,7 +198,7 @@ def deblur(
     register_wide(state)
     timings["centre"] = time.perf_counter() - t
     m = state.depth_misregistration_px
-    if steps.depth is not None and np.isfinite(m) and abs(m) > MISREGISTRATION_PX:
+    if steps.depth is not None and abs(m) > MISREGISTRATION_PX:  # False for NaN
         # views at different poses: the depth again, from the registered pair; the
         # check keeps the offset the views had (its part along the baseline is unknown)
         t = time.perf_counter()
