@@ -47,7 +47,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from pathlib import Path
@@ -136,7 +135,7 @@ def em_kernel(
             mu = np.zeros(A.shape) if mus[i] is None else mus[i]
             c = np.full(A.shape, var.max())
             for step in range(3):  # E-step: weights, mean, variance
-                w = gsm_weights(mu**2 + (0 if os.environ.get("DD_W_MAP") else c), pi, var)
+                w = gsm_weights(mu**2 + c, pi, var)
 
                 def solve(b, x0, w=w, A=A):
                     """``(A^T A + eta^2 W) x = b`` by CG from ``x0``."""
