@@ -24,9 +24,9 @@ from ..colour import grey
 from ..patchblur import PatchBlur
 from ..poses import PoseGrid, carry_support, merge_poses, splat_to_grid
 from ..solve.cor import estimate_cor
-from ..solve.depth import estimate_depth, warp_across
+from ..solve.depth import estimate_depth
 from ..solve.latent import fourier_preconditioner, tv_deblur
-from ..solve.mdf import connected_tail, estimate_mdf, prior_weight, sample_pixels
+from ..solve.mdf import connected_tail, estimate_mdf, prior_weight
 from .settings import Settings
 from .state import State
 
@@ -51,9 +51,6 @@ __all__ = [
 
 #: Pixels at each image border the MDF step ignores (replicated-border mismatch).
 MDF_BORDER = 4
-
-#: Fewest wide pixels inside the narrow's field for the wide MDF to be fitted there.
-MIN_CROSS_PIXELS = 2000
 
 #: Most bytes of warp maps the latent step caches per lens (above: :func:`latent_blur`).
 MAP_CACHE_BYTES = 1 << 30
@@ -186,14 +183,10 @@ class MdfStep:
         mdfs = {}
         for k, other in (("narrow", "wide"), ("wide", "narrow")):
             op = lens_operator(state, k, grid.poses, state.mdf[k], cache=False)
-            latent, blurred, pixels = grey(state.latent[k]), state.blurred_grey[k], None
-            if k == settings.mdf_cross_target:
-                latent, blurred, pixels = cross_latent(state, settings, k)
             mdfs[k], state.info[f"mdf_{k}"] = estimate_mdf(
                 op,
-                latent,
-                blurred,
-                pixels=pixels,
+                grey(state.latent[k]),
+                state.blurred_grey[k],
                 keep_gradients=settings.keep_gradients,
                 prior=mdfs.get(other, state.mdf[other]),
                 alpha=alpha,
@@ -211,38 +204,6 @@ class MdfStep:
             state.mdf[k] = resplat(grid, state.mdf[k], new_grid)
         state.grid = new_grid
         state.info["centre_shift"] = centre_mdfs(state)
-
-
-def cross_latent(state: State, settings: Settings, k: str):
-    """The other lens's latent image seen by lens ``k``, and the pixels to fit on.
-
-    Returns ``(latent, blurred, pixels)``: the other lens's grey latent image
-    resampled onto lens ``k``'s grid through ``k``'s depth
-    (:func:`dualdeblur.solve.depth.warp_across`); lens ``k``'s blurred image,
-    passed through the same resampling there and back when ``k`` has the
-    longer focal length (so that both carry the other lens's coarser
-    sampling); and up to ``mdf_max_pixels`` flat indices where the mapping
-    lands inside the other image (``MDF_BORDER`` from the edges). Lens
-    ``k``'s own latent and blurred images and ``None`` where fewer than
-    ``MIN_CROSS_PIXELS`` pixels qualify.
-    """
-    other = "wide" if k == "narrow" else "narrow"
-    img, valid = warp_across(grey(state.latent[other]), state.depth[k], state.rig, other)
-    blurred = state.blurred_grey[k]
-    mask = valid & state.depth_wide_measured if k == "wide" else valid
-    if np.count_nonzero(mask) < MIN_CROSS_PIXELS:
-        return grey(state.latent[k]), blurred, None
-    if getattr(state.rig, k).focal_px > 1.01 * getattr(state.rig, other).focal_px:
-        there, _ = warp_across(blurred, state.depth[other], state.rig, k)
-        blurred, _ = warp_across(there, state.depth[k], state.rig, other)
-    pixels = sample_pixels(
-        mask.shape,
-        max_pixels=settings.mdf_max_pixels,
-        border=MDF_BORDER,
-        rng=settings.seed,
-        mask=mask,
-    )
-    return img, blurred, pixels
 
 
 def latent_step(state: State, settings: Settings) -> None:

@@ -121,9 +121,7 @@ def image_gradients(image) -> np.ndarray:
     return g
 
 
-def sample_pixels(
-    shape, *, max_pixels: int = 20000, border: int = 0, rng=None, mask=None
-) -> np.ndarray:
+def sample_pixels(shape, *, max_pixels: int = 20000, border: int = 0, rng=None) -> np.ndarray:
     """A uniform random subset of the pixels inside ``border`` (all if they are few).
 
     Rows chosen without looking at either image give an unbiased subsample of
@@ -137,8 +135,6 @@ def sample_pixels(
     max_pixels : int, the most pixels returned
     border : int, pixels to ignore at each image border
     rng : seed or Generator
-    mask : (H, W) bool, optional
-        Only pixels where it is True.
 
     Returns
     -------
@@ -150,11 +146,6 @@ def sample_pixels(
         raise ValueError(f"border {b} leaves no pixel of a {w}x{h} image")
     yy, xx = np.mgrid[b : h - b, b : w - b]
     idx = (yy * w + xx).ravel()
-    if mask is not None:
-        mask = np.asarray(mask, bool)
-        if mask.shape != (h, w):
-            raise ValueError(f"mask has shape {mask.shape}, expected {(h, w)}")
-        idx = idx[mask.reshape(-1)[idx]]
     if idx.size > max_pixels:
         rng = np.random.default_rng(rng)
         idx = np.sort(rng.choice(idx, size=max_pixels, replace=False))
