@@ -273,6 +273,87 @@ def warp_wide_to_narrow(wide, rig: Rig) -> np.ndarray:
     return out.reshape(rig.narrow.shape + img.shape[2:]).astype(np.float32, copy=False)
 
 
+def warp_across(image, depth_target, rig: Rig, source: str, *, margin: int = 1):
+    """Resample one lens's image onto the other lens's grid through the other's depth.
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3) float ndarray
+        Image of lens ``source`` (any range; bilinear interpolation keeps it).
+    depth_target : (Ht, Wt) float ndarray, metres
+        Depth of the other lens's view (> 0; ``inf`` allowed).
+    rig : Rig
+    source : {"narrow", "wide"}
+    margin : int, pixels
+        A target pixel is valid when its source position lies at least this
+        far inside the source image.
+
+    Returns
+    -------
+    image : (Ht, Wt) or (Ht, Wt, 3) float32 ndarray
+        The source image as the other lens sees it, parallax included: the
+        target pixel ``y`` of depth ``Z`` is the point ``X = Z K_t^-1 y``,
+        at ``R X + l_b`` in the narrow frame when the target is the wide
+        lens, at ``R^T (X - l_b)`` in the wide frame when it is the narrow
+        one (``R = rig.lens_rotation("narrow")``, ``l_b`` the baseline).
+        Replicated border outside the source image.
+    valid : (Ht, Wt) bool ndarray
+        Target pixels whose source position lies inside the source image.
+
+    Notes
+    -----
+    Where the source image is shrunk (its focal length ``s > 1.01`` times
+    the target's) it is first low-passed with a Gaussian of
+    ``sigma = 0.5 sqrt(s^2 - 1)`` source pixels against aliasing (as
+    :func:`warp_wide_to_narrow`). Occlusions are not modelled.
+    """
+    if source not in ("narrow", "wide"):
+        raise ValueError(f"source must be 'narrow' or 'wide', got {source!r}")
+    src, dst = (rig.narrow, rig.wide) if source == "narrow" else (rig.wide, rig.narrow)
+    img = np.asarray(image, np.float32)
+    if img.shape[:2] != src.shape:
+        raise ValueError(
+            f"{source} image is {img.shape[1]}x{img.shape[0]} pixels but rig.{source} is "
+            f"{src.width}x{src.height} (width x height)"
+        )
+    z = np.asarray(depth_target, np.float64)
+    if z.shape != dst.shape:
+        raise ValueError(
+            f"the target depth has shape {z.shape} but the target lens is "
+            f"{dst.width}x{dst.height} (width x height)"
+        )
+    s = src.focal_px / dst.focal_px
+    if s > 1.01:
+        img = cv2.GaussianBlur(img, (0, 0), 0.5 * math.sqrt(s * s - 1.0))
+    ht, wt = dst.shape
+    ys, xs = np.mgrid[0:ht, 0:wt].astype(np.float64)
+    rays = np.stack([xs, ys, np.ones_like(xs)], axis=-1) @ np.linalg.inv(dst.K).T
+    R = rig.lens_rotation("narrow")
+    b = np.asarray(rig.baseline, np.float64)
+    with np.errstate(divide="ignore"):
+        inv_z = np.where(np.isfinite(z), 1.0 / z, 0.0)
+    # up to the scale Z, finite at Z = inf
+    if source == "narrow":
+        q = rays @ R.T + inv_z[..., None] * b
+    else:
+        q = (rays - inv_z[..., None] * b) @ R
+    p = q @ src.K.T
+    u = (p[..., 0] / p[..., 2]).astype(np.float32)
+    v = (p[..., 1] / p[..., 2]).astype(np.float32)
+    hs, ws = src.shape
+    valid = (
+        (p[..., 2] > 0)
+        & (u >= margin)
+        & (u <= ws - 1 - margin)
+        & (v >= margin)
+        & (v <= hs - 1 - margin)
+    )
+    out = cv2.remap(
+        np.ascontiguousarray(img), u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    return out.reshape(dst.shape + img.shape[2:]).astype(np.float32, copy=False), valid
+
+
 # ----------------------------------------------------------------------- flow
 def _to_u8(img: np.ndarray) -> np.ndarray:
     return np.round(np.clip(img, 0.0, 1.0) * 255.0).astype(np.uint8)
