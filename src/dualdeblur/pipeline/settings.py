@@ -139,8 +139,6 @@ class Settings:
     mdf_tikhonov: float = TIKHONOV_WEIGHT
     mdf_threshold: float = TIKHONOV_THRESHOLD
     mdf_tail_threshold: float = TAIL_THRESHOLD
-    mdf_relation_weight: float = 0.0
-    mdf_relation_debias: bool = False
     support_dilation: int = 1
     max_poses: int | None = 600
     depth_bounds: tuple[float, float] = DEFAULT_DEPTH_BOUNDS

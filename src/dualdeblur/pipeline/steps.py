@@ -24,15 +24,9 @@ from ..colour import grey
 from ..patchblur import PatchBlur
 from ..poses import PoseGrid, carry_support, merge_poses, splat_to_grid
 from ..solve.cor import estimate_cor
-from ..solve.depth import estimate_depth, warp_across
+from ..solve.depth import estimate_depth
 from ..solve.latent import fourier_preconditioner, tv_deblur
-from ..solve.mdf import (
-    connected_tail,
-    estimate_mdf,
-    image_gradients,
-    prior_weight,
-    sample_pixels,
-)
+from ..solve.mdf import connected_tail, estimate_mdf, prior_weight
 from .settings import Settings
 from .state import State
 
@@ -187,25 +181,8 @@ class MdfStep:
         grid = state.grid
         alpha = self.prior(state.rig, state.scale_index, settings)
         mdfs = {}
-        rel = relation_columns(state, settings) if settings.mdf_relation_weight > 0 else None
         for k, other in (("narrow", "wide"), ("wide", "narrow")):
             op = lens_operator(state, k, grid.poses, state.mdf[k], cache=False)
-            extra = None
-            if rel is not None:
-                # r = A_n w_w - A_w w_n with the other lens's MDF held
-                mine, theirs = (rel[1], rel[0]) if k == "narrow" else (rel[0], rel[1])
-                w_o = mdfs.get(other, state.mdf[other])
-                lam = (
-                    settings.mdf_relation_weight
-                    * rel[2]
-                    / (float(w_o @ w_o) + float(state.mdf[k] @ state.mdf[k]))
-                )
-                G = mine.T @ mine
-                if rel[3] is not None:
-                    # mine carries the other view's noise
-                    vals, vecs = np.linalg.eigh(G - rel[3][other])
-                    G = (vecs * np.maximum(vals, 0.0)) @ vecs.T
-                extra = (lam * G, lam * (mine.T @ (theirs @ w_o)))
             mdfs[k], state.info[f"mdf_{k}"] = estimate_mdf(
                 op,
                 grey(state.latent[k]),
@@ -219,7 +196,6 @@ class MdfStep:
                 max_pixels=settings.mdf_max_pixels,
                 border=MDF_BORDER,
                 rng=settings.seed,
-                extra=extra,
             )
         for k in LENSES:
             state.mdf[k] = connected_tail(grid.indices, mdfs[k], settings.mdf_threshold)
@@ -228,52 +204,6 @@ class MdfStep:
             state.mdf[k] = resplat(grid, state.mdf[k], new_grid)
         state.grid = new_grid
         state.info["centre_shift"] = centre_mdfs(state)
-
-
-def relation_columns(state: State, settings: Settings):
-    """Columns of the cross-relation ``B_n[w_w] y_n - B_n[w_n] y_w->n = 0`` (narrow frame).
-
-    Returns ``(A_n, A_w, scale)``: the narrow operator's columns of the
-    gradients of ``y_n`` and of ``y_w->n`` (the wide blurred image warped
-    through the narrow depth; ``y_n`` passed through the same resampling
-    there and back when the narrow lens has the longer focal length), and
-    the factor from the sampled pixels to the whole image.
-    """
-    grid = state.grid
-    n = len(grid.poses)
-    rig = state.rig
-    y_n = state.blurred_grey["narrow"]
-    y_w, _ = warp_across(state.blurred_grey["wide"], state.depth["narrow"], rig, "wide")
-    if rig.narrow.focal_px > 1.01 * rig.wide.focal_px:
-        there, _ = warp_across(y_n, state.depth["wide"], rig, "narrow")
-        y_n, _ = warp_across(there, state.depth["narrow"], rig, "wide")
-    op_n = lens_operator(state, "narrow", grid.poses, state.mdf["narrow"], cache=False)
-    pixels = sample_pixels(
-        y_n.shape, max_pixels=settings.mdf_max_pixels, border=MDF_BORDER, rng=settings.seed
-    )
-    a_n = op_n.columns(image_gradients(y_n), pixels).reshape(-1, n).astype(np.float64)
-    a_w = op_n.columns(image_gradients(y_w), pixels).reshape(-1, n).astype(np.float64)
-    if not settings.mdf_relation_debias:
-        return a_n, a_w, y_n.size / len(pixels), None
-    rng = np.random.default_rng(settings.seed)
-    draws = 4
-    noise = {"narrow": np.zeros((n, n)), "wide": np.zeros((n, n))}
-    sig = {
-        k: 1.4826 * float(np.median(np.abs(np.diff(state.blurred_grey[k], axis=1)))) / np.sqrt(2)
-        for k in LENSES
-    }
-    for _ in range(draws):
-        nu = rng.standard_normal(state.blurred_grey["narrow"].shape).astype(np.float32)
-        if rig.narrow.focal_px > 1.01 * rig.wide.focal_px:
-            there, _ = warp_across(nu, state.depth["wide"], rig, "narrow")
-            nu, _ = warp_across(there, state.depth["narrow"], rig, "wide")
-        a = op_n.columns(image_gradients(nu), pixels).reshape(-1, n).astype(np.float64)
-        noise["narrow"] += sig["narrow"] ** 2 * (a.T @ a) / draws
-        nu = rng.standard_normal(state.blurred_grey["wide"].shape).astype(np.float32)
-        nu, _ = warp_across(nu, state.depth["narrow"], rig, "wide")
-        a = op_n.columns(image_gradients(nu), pixels).reshape(-1, n).astype(np.float64)
-        noise["wide"] += sig["wide"] ** 2 * (a.T @ a) / draws
-    return a_n, a_w, y_n.size / len(pixels), noise
 
 
 def latent_step(state: State, settings: Settings) -> None:

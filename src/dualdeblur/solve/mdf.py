@@ -320,7 +320,6 @@ def estimate_mdf(
     max_pixels: int = 20000,
     border: int = 0,
     rng=None,
-    extra=None,
 ) -> tuple[np.ndarray, dict]:
     """One MDF step (Eq. S11 with a Tikhonov term): the MDF of one lens given its latent image.
 
@@ -370,9 +369,6 @@ def estimate_mdf(
     if prior is not None and alpha > 0:
         C = C + alpha * np.eye(n)
         d = d + alpha * prior
-    if extra is not None:
-        C = C + extra[0]
-        d = d + extra[1]
     C = C + (tikhonov * float(np.trace(C)) / n) * np.eye(n)
     w, info = nonneg_lasso_gram(C, d, lam=0.0, x0=x0)
     if w.max(initial=0.0) > 0:
