@@ -17,7 +17,10 @@ Usage::
 
     python benchmarks/bench_settings.py --settings '{}' '{"latent_cg_iter": 2}'
         [--size 370x250] [--blur-px PX] [--scenes S,S] [--configs C,C] [--seeds 0,1]
-        [--captures scene:config:seed,...] [--enlarge]
+        [--captures scene:config:seed,...] [--enlarge] [--true-depth]
+
+``--true-depth`` replaces the depth step by the true depth of both lenses
+(``pipeline_method(true_depth=True)``, an oracle diagnostic).
 """
 
 from __future__ import annotations
@@ -62,6 +65,9 @@ def main(argv=None) -> int:
     p.add_argument("--captures", default="", help="scene:config:seed,... instead of the grid")
     p.add_argument("--protocol", default="standard")
     p.add_argument("--enlarge", action="store_true", help="enlarge the scene for large views")
+    p.add_argument(
+        "--true-depth", action="store_true", help="hold the true depth (an oracle diagnostic)"
+    )
     args = p.parse_args(argv)
     size = tuple(int(v) for v in args.size.lower().split("x"))
     variants = [json.loads(s) for s in args.settings]
@@ -82,7 +88,7 @@ def main(argv=None) -> int:
             over = {"max_blur_px": args.blur_px} if args.blur_px else {}
             settings = Settings(**{**over, **options, "seed": seed})
             t0 = time.perf_counter()
-            est = pipeline_method()(cap, settings)
+            est = pipeline_method(true_depth=args.true_depth)(cap, settings)
             seconds = time.perf_counter() - t0
             s = score(cap, est)
             g = {m: [s[(k, m)] - base[(k, m)] for k in ("narrow", "wide")] for m in METRICS}
