@@ -45,10 +45,16 @@ DL-BMD's (COR 0), crossed, and the truth with the wide MDF one pixel off
 and at the tilt/pan shift (whole narrow pixels) that fits best;
 each with the true depth and with DL-BMD's.
 
+``--ridge`` (with ``--captures``): the relation with the true MDFs over a
+constant disparity offset added to DL-BMD's depth (whole narrow pixels,
+-6 to +6) and a pan of the wide MDF (-10 to +10 px): the two move the
+wide view alike but for ``1 + x^2 / f^2`` towards the edges. Its minimum
+against DL-BMD's median disparity error.
+
 Usage::
 
     python benchmarks/bench_cross_relation.py [--photos coffee,astronaut] [--seeds 0,1,2]
-    python benchmarks/bench_cross_relation.py --captures motorcycle:0,layers-coffee:1
+    python benchmarks/bench_cross_relation.py --captures motorcycle:0,layers-coffee:1 [--ridge]
 """
 
 from __future__ import annotations
@@ -396,16 +402,65 @@ def protocol_energies(scene: str, seed: int) -> None:
         print(f"  {dlabel}: " + "; ".join(parts), flush=True)
 
 
+def offset_ridge(scene: str, seed: int) -> None:
+    """The relation (true MDFs, true COR) over a disparity offset of DL-BMD's depth and a pan.
+
+    A constant inverse-depth offset and a pan of the wide MDF move the wide
+    view alike near the centre, and differently towards the edges
+    (``1 + x^2 / f^2``); does the relation's minimum over both put the depth
+    back where the truth is?
+    """
+    cap = make_capture(
+        load_scene(scene),
+        config="narrow-wide",
+        seed=seed,
+        size=(370, 250),
+        protocol="unconstrained",
+    )
+    t, rig = cap.truth, cap.rig
+    est = pipeline_method()(cap, Settings(seed=seed))
+    f, base = rig.narrow.focal_px, rig.baseline[0]
+    z_n, z_w = (np.asarray(z, np.float64) for z in (est.depth_narrow, est.depth_wide))
+    off = float(np.nanmedian(1.0 / z_n - 1.0 / t.depth_narrow)) * f * base
+    y_n, y_w = grey(cap.narrow), grey(cap.wide)
+    rt = rig.with_cor(t.cor)
+    rows = []
+    for dpx in range(-6, 7):
+        dinv = dpx / (f * base)
+        zn2 = 1.0 / np.clip(1.0 / z_n - dinv, 1e-3, None)
+        zw2 = 1.0 / np.clip(1.0 / z_w - dinv, 1e-3, None)
+        yn2 = warp_across(warp_across(y_n, zw2, rig, "narrow"), zn2, rig, "wide")
+        fixed = LensBlur.from_rig(rt, "narrow", zn2, t.poses, t.mdf_narrow).forward(
+            warp_across(y_w, zn2, rig, "wide")
+        )
+        best = (np.inf, 0)
+        for pan in range(-10, 11):
+            op = LensBlur.from_rig(rt, "narrow", zn2, t.poses + [0, pan / f, 0], t.mdf_wide)
+            g = gradients((op.forward(yn2) - fixed).astype(np.float64))
+            e = sum(float(np.mean(x[BORDER:-BORDER, BORDER:-BORDER] ** 2)) for x in g)
+            best = min(best, (e, pan))
+        rows.append((best[0], dpx, best[1]))
+    e_min, d_min, p_min = min(rows)
+    line = "; ".join(f"{d:+d}: {1e6 * e:.1f} (pan {p:+d})" for e, d, p in rows)
+    print(
+        f"{scene} seed {seed}: DL-BMD's depth is off by {off:+.2f} px of disparity; "
+        f"the relation's minimum is at {d_min:+d} px (pan {p_min:+d} px). Raw energy x1e6 "
+        f"by offset: {line}",
+        flush=True,
+    )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--photos", default="coffee,astronaut")
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--captures", default="", help="scene:seed,... of the unconstrained protocol")
+    p.add_argument("--ridge", action="store_true", help="with --captures: the offset/pan ridge")
     args = p.parse_args(argv)
     if args.captures:
         for item in args.captures.split(","):
             scene, seed = item.split(":")
-            protocol_energies(scene, int(seed))
+            (offset_ridge if args.ridge else protocol_energies)(scene, int(seed))
         return 0
     for photo in args.photos.split(","):
         for seed in (int(s) for s in args.seeds.split(",")):
