@@ -51,10 +51,15 @@ constant disparity offset added to DL-BMD's depth (whole narrow pixels,
 wide view alike but for ``1 + x^2 / f^2`` towards the edges. Its minimum
 against DL-BMD's median disparity error.
 
+``--cor`` (with ``--captures``): the relation's raw energy with the true
+MDFs and the true depth at the true COR, at the optical centre and at the
+truth moved 10 cm along each axis, and the truth's rank among them.
+
 Usage::
 
     python benchmarks/bench_cross_relation.py [--photos coffee,astronaut] [--seeds 0,1,2]
-    python benchmarks/bench_cross_relation.py --captures motorcycle:0,layers-coffee:1 [--ridge]
+    python benchmarks/bench_cross_relation.py --captures motorcycle:0,layers-coffee:1
+        [--ridge | --cor]
 """
 
 from __future__ import annotations
@@ -450,17 +455,55 @@ def offset_ridge(scene: str, seed: int) -> None:
     )
 
 
+def cor_profile(scene: str, seed: int) -> None:
+    """The relation's raw energy (true MDFs, true depth) over candidate CORs."""
+    cap = make_capture(
+        load_scene(scene),
+        config="narrow-wide",
+        seed=seed,
+        size=(370, 250),
+        protocol="unconstrained",
+    )
+    t, rig = cap.truth, cap.rig
+    z_n, z_w = (np.asarray(z, np.float64) for z in (t.depth_narrow, t.depth_wide))
+    y_n = warp_across(warp_across(grey(cap.narrow), z_w, rig, "narrow"), z_n, rig, "wide")
+    y_w = warp_across(grey(cap.wide), z_n, rig, "wide")
+    cands = {"truth": t.cor, "origin": np.zeros(3)}
+    for axis, name in enumerate("xyz"):
+        for sign in (-1, 1):
+            cands[f"{name}{10 * sign:+d} cm"] = t.cor + 0.1 * sign * np.eye(3)[axis]
+    energies = {}
+    for label, cor in cands.items():
+        r = rig.with_cor(cor)
+        res = LensBlur.from_rig(r, "narrow", z_n, t.poses, t.mdf_wide).forward(
+            y_n
+        ) - LensBlur.from_rig(r, "narrow", z_n, t.poses, t.mdf_narrow).forward(y_w)
+        g = gradients(res.astype(np.float64))
+        energies[label] = 1e6 * sum(
+            float(np.mean(x[BORDER:-BORDER, BORDER:-BORDER] ** 2)) for x in g
+        )
+    order = sorted(energies, key=energies.get)
+    print(
+        f"{scene} seed {seed} (COR {np.round(t.cor, 2)} m): "
+        + "; ".join(f"{k} {v:.1f}" for k, v in energies.items())
+        + f"; the truth ranks {order.index('truth') + 1} of {len(order)}",
+        flush=True,
+    )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--photos", default="coffee,astronaut")
     p.add_argument("--seeds", default="0,1,2")
     p.add_argument("--captures", default="", help="scene:seed,... of the unconstrained protocol")
     p.add_argument("--ridge", action="store_true", help="with --captures: the offset/pan ridge")
+    p.add_argument("--cor", action="store_true", help="with --captures: the energy over CORs")
     args = p.parse_args(argv)
     if args.captures:
         for item in args.captures.split(","):
             scene, seed = item.split(":")
-            (offset_ridge if args.ridge else protocol_energies)(scene, int(seed))
+            fn = offset_ridge if args.ridge else cor_profile if args.cor else protocol_energies
+            fn(scene, int(seed))
         return 0
     for photo in args.photos.split(","):
         for seed in (int(s) for s in args.seeds.split(",")):
