@@ -52,14 +52,15 @@ wide view alike but for ``1 + x^2 / f^2`` towards the edges. Its minimum
 against DL-BMD's median disparity error.
 
 ``--cor`` (with ``--captures``): the relation's raw energy with the true
-MDFs and the true depth at the true COR, at the optical centre and at the
-truth moved 10 cm along each axis, and the truth's rank among them.
+MDFs and the true depth (``--blind``: DL-BMD's) at the true COR, at the
+optical centre and at the truth moved 10 cm along each axis, and the
+truth's rank among them.
 
 Usage::
 
     python benchmarks/bench_cross_relation.py [--photos coffee,astronaut] [--seeds 0,1,2]
     python benchmarks/bench_cross_relation.py --captures motorcycle:0,layers-coffee:1
-        [--ridge | --cor]
+        [--ridge | --cor [--blind]]
 """
 
 from __future__ import annotations
@@ -455,8 +456,8 @@ def offset_ridge(scene: str, seed: int) -> None:
     )
 
 
-def cor_profile(scene: str, seed: int) -> None:
-    """The relation's raw energy (true MDFs, true depth) over candidate CORs."""
+def cor_profile(scene: str, seed: int, blind: bool = False) -> None:
+    """The relation's raw energy over candidate CORs: true MDFs and depth, or DL-BMD's."""
     cap = make_capture(
         load_scene(scene),
         config="narrow-wide",
@@ -466,6 +467,11 @@ def cor_profile(scene: str, seed: int) -> None:
     )
     t, rig = cap.truth, cap.rig
     z_n, z_w = (np.asarray(z, np.float64) for z in (t.depth_narrow, t.depth_wide))
+    poses, w_n, w_w = t.poses, t.mdf_narrow, t.mdf_wide
+    if blind:
+        est = pipeline_method()(cap, Settings(seed=seed))
+        z_n, z_w = (np.asarray(z, np.float64) for z in (est.depth_narrow, est.depth_wide))
+        poses, w_n, w_w = (est.extra[k] for k in ("poses", "mdf_narrow", "mdf_wide"))
     y_n = warp_across(warp_across(grey(cap.narrow), z_w, rig, "narrow"), z_n, rig, "wide")
     y_w = warp_across(grey(cap.wide), z_n, rig, "wide")
     cands = {"truth": t.cor, "origin": np.zeros(3)}
@@ -475,9 +481,9 @@ def cor_profile(scene: str, seed: int) -> None:
     energies = {}
     for label, cor in cands.items():
         r = rig.with_cor(cor)
-        res = LensBlur.from_rig(r, "narrow", z_n, t.poses, t.mdf_wide).forward(
-            y_n
-        ) - LensBlur.from_rig(r, "narrow", z_n, t.poses, t.mdf_narrow).forward(y_w)
+        res = LensBlur.from_rig(r, "narrow", z_n, poses, w_w).forward(y_n) - LensBlur.from_rig(
+            r, "narrow", z_n, poses, w_n
+        ).forward(y_w)
         g = gradients(res.astype(np.float64))
         energies[label] = 1e6 * sum(
             float(np.mean(x[BORDER:-BORDER, BORDER:-BORDER] ** 2)) for x in g
@@ -498,12 +504,15 @@ def main(argv=None) -> int:
     p.add_argument("--captures", default="", help="scene:seed,... of the unconstrained protocol")
     p.add_argument("--ridge", action="store_true", help="with --captures: the offset/pan ridge")
     p.add_argument("--cor", action="store_true", help="with --captures: the energy over CORs")
+    p.add_argument("--blind", action="store_true", help="with --cor: DL-BMD's MDFs and depth")
     args = p.parse_args(argv)
     if args.captures:
         for item in args.captures.split(","):
             scene, seed = item.split(":")
-            fn = offset_ridge if args.ridge else cor_profile if args.cor else protocol_energies
-            fn(scene, int(seed))
+            if args.cor:
+                cor_profile(scene, int(seed), blind=args.blind)
+            else:
+                (offset_ridge if args.ridge else protocol_energies)(scene, int(seed))
         return 0
     for photo in args.photos.split(","):
         for seed in (int(s) for s in args.seeds.split(",")):
