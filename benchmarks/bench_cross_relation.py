@@ -54,13 +54,15 @@ against DL-BMD's median disparity error.
 ``--cor`` (with ``--captures``): the relation's raw energy with the true
 MDFs and the true depth (``--blind``: DL-BMD's) at the true COR, at the
 optical centre and at the truth moved 10 cm along each axis, and the
-truth's rank among them.
+truth's rank among them. ``--refit``: a profile instead, DL-BMD rerun
+with the COR held at each candidate (its COR step is off) and the
+relation's debiased energy (2 noise draws) of its MDFs and depth there.
 
 Usage::
 
     python benchmarks/bench_cross_relation.py [--photos coffee,astronaut] [--seeds 0,1,2]
     python benchmarks/bench_cross_relation.py --captures motorcycle:0,layers-coffee:1
-        [--ridge | --cor [--blind]]
+        [--ridge | --cor [--blind | --refit]]
 """
 
 from __future__ import annotations
@@ -497,6 +499,59 @@ def cor_profile(scene: str, seed: int, blind: bool = False) -> None:
     )
 
 
+def cor_profile_refit(scene: str, seed: int) -> None:
+    """The relation's debiased energy, DL-BMD rerun with the COR held at each candidate."""
+    cap = make_capture(
+        load_scene(scene),
+        config="narrow-wide",
+        seed=seed,
+        size=(370, 250),
+        protocol="unconstrained",
+    )
+    t, rig = cap.truth, cap.rig
+    sigma = t.info["noise_sigma_255"] / 255.0
+    rng = np.random.default_rng(seed)
+    noise = [
+        (rng.standard_normal(cap.narrow.shape[:2]), rng.standard_normal(cap.wide.shape[:2]))
+        for _ in range(2)
+    ]
+    cands = {"truth": t.cor, "origin": np.zeros(3)}
+    for axis, name in enumerate("xyz"):
+        for sign in (-1, 1):
+            cands[f"{name}{10 * sign:+d} cm"] = t.cor + 0.1 * sign * np.eye(3)[axis]
+    energies = {}
+    for label, cor in cands.items():
+        r = rig.with_cor(cor)
+        res = deblur(cap.narrow, cap.wide, r, settings=Settings(seed=seed))
+        z_n, z_w = (np.asarray(z, np.float64) for z in (res.depth_narrow, res.depth_wide))
+        ops = [
+            LensBlur.from_rig(r, "narrow", z_n, res.poses, w)
+            for w in (res.mdf_wide, res.mdf_narrow)
+        ]
+
+        def energy(a, c, ops=ops, z_n=z_n, z_w=z_w):
+            a = warp_across(warp_across(a, z_w, rig, "narrow"), z_n, rig, "wide")
+            r = ops[0].forward(a) - ops[1].forward(warp_across(c, z_n, rig, "wide"))
+            g = gradients(r.astype(np.float64))
+            return sum(float(np.mean(x[BORDER:-BORDER, BORDER:-BORDER] ** 2)) for x in g)
+
+        e = energy(grey(cap.narrow), grey(cap.wide))
+        e0 = np.mean(
+            [
+                energy((a * sigma).astype(np.float32), (c * sigma).astype(np.float32))
+                for a, c in noise
+            ]
+        )
+        energies[label] = 1e6 * (e - e0)
+    order = sorted(energies, key=energies.get)
+    print(
+        f"{scene} seed {seed} (COR {np.round(t.cor, 2)} m), DL-BMD refitted at each COR: "
+        + "; ".join(f"{k} {v:.1f}" for k, v in energies.items())
+        + f"; the truth ranks {order.index('truth') + 1} of {len(order)}",
+        flush=True,
+    )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--photos", default="coffee,astronaut")
@@ -505,11 +560,16 @@ def main(argv=None) -> int:
     p.add_argument("--ridge", action="store_true", help="with --captures: the offset/pan ridge")
     p.add_argument("--cor", action="store_true", help="with --captures: the energy over CORs")
     p.add_argument("--blind", action="store_true", help="with --cor: DL-BMD's MDFs and depth")
+    p.add_argument(
+        "--refit", action="store_true", help="with --cor: DL-BMD rerun at each candidate COR"
+    )
     args = p.parse_args(argv)
     if args.captures:
         for item in args.captures.split(","):
             scene, seed = item.split(":")
-            if args.cor:
+            if args.cor and args.refit:
+                cor_profile_refit(scene, int(seed))
+            elif args.cor:
                 cor_profile(scene, int(seed), blind=args.blind)
             else:
                 (offset_ridge if args.ridge else protocol_energies)(scene, int(seed))
