@@ -1,4 +1,4 @@
-"""Does the other view know what the blind wide kernel gets wrong? A two-window uniform prototype.
+"""The two-view cross-relation: a uniform two-window prototype and unconstrained probes.
 
 Two views of one scene blurred by different kernels, ``y_n = k_n * x`` and
 ``y_w = k_w * x``, satisfy the cross-relation ``k_w * y_n - k_n * y_w = 0``
