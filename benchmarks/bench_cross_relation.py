@@ -323,7 +323,8 @@ def warp_across(image, depth_target, rig, source: str) -> np.ndarray:
     return cv2.remap(img, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-def protocol_energies(scene: str, seed: int) -> None:
+def unconstrained_capture(scene: str, seed: int):
+    """A narrow-wide capture of the unconstrained protocol at 370x250 (parallel lenses)."""
     cap = make_capture(
         load_scene(scene),
         config="narrow-wide",
@@ -331,9 +332,46 @@ def protocol_energies(scene: str, seed: int) -> None:
         size=(370, 250),
         protocol="unconstrained",
     )
-    t, rig = cap.truth, cap.rig
-    if np.any(rig.rotation):
+    if np.any(cap.rig.rotation):
         raise ValueError("the relation's warp here is for parallel lenses")
+    return cap
+
+
+def relation_views(y_n, y_w, z_n, z_w, rig) -> tuple[np.ndarray, np.ndarray]:
+    """The narrow view through the wide sampling and back; the wide view in the narrow frame."""
+    there = warp_across(y_n, z_w, rig, "narrow")
+    return warp_across(there, z_n, rig, "wide"), warp_across(y_w, z_n, rig, "wide")
+
+
+def relation_energy(op_w, op_n, views) -> float:
+    """Mean squared gradient of ``B_n[w_w] y_n - B_n[w_n] y_w->n`` per pixel (8 px border)."""
+    res = op_w.forward(views[0]) - op_n.forward(views[1])
+    g = gradients(res.astype(np.float64))
+    return sum(float(np.mean(x[BORDER:-BORDER, BORDER:-BORDER] ** 2)) for x in g)
+
+
+def candidate_cors(true_cor) -> dict[str, np.ndarray]:
+    """The true COR, the optical centre and the truth moved 10 cm along each axis."""
+    cands = {"truth": true_cor, "origin": np.zeros(3)}
+    for axis, name in enumerate("xyz"):
+        for sign in (-1, 1):
+            cands[f"{name}{10 * sign:+d} cm"] = true_cor + 0.1 * sign * np.eye(3)[axis]
+    return cands
+
+
+def print_ranking(head: str, energies: dict[str, float]) -> None:
+    order = sorted(energies, key=energies.get)
+    print(
+        head
+        + "; ".join(f"{k} {v:.1f}" for k, v in energies.items())
+        + f"; the truth ranks {order.index('truth') + 1} of {len(order)}",
+        flush=True,
+    )
+
+
+def protocol_energies(scene: str, seed: int) -> None:
+    cap = unconstrained_capture(scene, seed)
+    t, rig = cap.truth, cap.rig
     est = pipeline_method()(cap, Settings(seed=seed))
     y_n, y_w = grey(cap.narrow), grey(cap.wide)
     sigma = cap.truth.info["noise_sigma_255"] / 255.0  # make_capture does not quantise
@@ -343,63 +381,57 @@ def protocol_energies(scene: str, seed: int) -> None:
         for _ in range(4)
     ]
     rigs = {"truth": rig.with_cor(t.cor), "dl-bmd": rig.with_cor(np.zeros(3))}
-    mdfs = {
-        "truth": (t.poses, t.mdf_narrow, t.mdf_wide),
-        "dl-bmd": (est.extra["poses"], est.extra["mdf_narrow"], est.extra["mdf_wide"]),
+    # (rig, poses, MDF) of each lens's blur, by source
+    blurs = {
+        "truth": {"narrow": (t.poses, t.mdf_narrow), "wide": (t.poses, t.mdf_wide)},
+        "dl-bmd": {
+            "narrow": (est.extra["poses"], est.extra["mdf_narrow"]),
+            "wide": (est.extra["poses"], est.extra["mdf_wide"]),
+        },
     }
-    depths = {"true depth": (t.depth_narrow, t.depth_wide), "DL-BMD depth": None}
-    depths["DL-BMD depth"] = (est.depth_narrow, est.depth_wide)
-    b = BORDER
+    depths = {
+        "true depth": (t.depth_narrow, t.depth_wide),
+        "DL-BMD depth": (est.depth_narrow, est.depth_wide),
+    }
 
-    def prepare(z_n, z_w, a, c):
-        there = warp_across(a, z_w, rig, "narrow")
-        return warp_across(there, z_n, rig, "wide"), warp_across(c, z_n, rig, "wide")
-
-    def energy(z_n, pair_n, pair_w, y):
-        """Mean squared gradient residual per pixel of the relation."""
+    def energy(z_n, pair_n, pair_w, views):
         (r_n, p_n, w_n), (r_w, p_w, w_w) = pair_n, pair_w
-        op_wn = LensBlur.from_rig(rigs[r_w], "narrow", z_n, p_w, w_w)  # the wide MDF
-        op_nn = LensBlur.from_rig(rigs[r_n], "narrow", z_n, p_n, w_n)
-        res = op_wn.forward(y[0]) - op_nn.forward(y[1])
-        g = gradients(res.astype(np.float64))
-        return sum(float(np.mean(x[b:-b, b:-b] ** 2)) for x in g)
+        op_w = LensBlur.from_rig(rigs[r_w], "narrow", z_n, p_w, w_w)  # the wide MDF
+        op_n = LensBlur.from_rig(rigs[r_n], "narrow", z_n, p_n, w_n)
+        return relation_energy(op_w, op_n, views)
 
+    def blur(source, lens, shift=0.0):
+        poses, w = blurs[source][lens]
+        return (source, poses + shift, w)
+
+    step = np.array([1.0, 1.0, 0.0]) / rig.narrow.focal_px  # tilt, pan of one narrow pixel
+    rows = {
+        "truth": (blur("truth", "narrow"), blur("truth", "wide")),
+        "DL-BMD": (blur("dl-bmd", "narrow"), blur("dl-bmd", "wide")),
+        "true narrow, DL-BMD wide": (blur("truth", "narrow"), blur("dl-bmd", "wide")),
+        "DL-BMD narrow, true wide": (blur("dl-bmd", "narrow"), blur("truth", "wide")),
+        "truth, wide 1 px off": (
+            blur("truth", "narrow"),
+            blur("truth", "wide", step * np.array([0, 1, 0])),
+        ),
+    }
     print(f"{scene} seed {seed}: the relation's energy per pixel (x1e6), debiased", flush=True)
     for dlabel, (z_n, z_w) in depths.items():
-        y = prepare(z_n, z_w, y_n, y_w)
-        ys = [prepare(z_n, z_w, a, c) for a, c in noise]
-        rows = {
-            "truth": (
-                ("truth", *mdfs["truth"][:2]),
-                ("truth", mdfs["truth"][0], mdfs["truth"][2]),
-            ),
-            "DL-BMD": (
-                ("dl-bmd", *mdfs["dl-bmd"][:2]),
-                ("dl-bmd", mdfs["dl-bmd"][0], mdfs["dl-bmd"][2]),
-            ),
-            "true narrow, DL-BMD wide": (
-                ("truth", *mdfs["truth"][:2]),
-                ("dl-bmd", mdfs["dl-bmd"][0], mdfs["dl-bmd"][2]),
-            ),
-            "DL-BMD narrow, true wide": (
-                ("dl-bmd", *mdfs["dl-bmd"][:2]),
-                ("truth", mdfs["truth"][0], mdfs["truth"][2]),
-            ),
-        }
-        step = np.array([1.0, 1.0, 0.0]) / rig.narrow.focal_px  # tilt, pan of one narrow pixel
-        rows["truth, wide 1 px off"] = (
-            ("truth", *mdfs["truth"][:2]),
-            ("truth", mdfs["truth"][0] + step * np.array([0, 1, 0]), mdfs["truth"][2]),
-        )
+        views = relation_views(y_n, y_w, z_n, z_w, rig)
+        noise_views = [relation_views(a, c, z_n, z_w, rig) for a, c in noise]
         parts = []
         for label, (pn, pw) in rows.items():
-            e = energy(z_n, pn, pw, y)
-            e0 = np.mean([energy(z_n, pn, pw, v) for v in ys])
+            e = energy(z_n, pn, pw, views)
+            e0 = np.mean([energy(z_n, pn, pw, v) for v in noise_views])
             parts.append(f"{label} {1e6 * (e - e0):.2f}")
             if label == "truth":
                 # the noise term does not depend on a common shift of the wide poses
                 best = min(
-                    (energy(z_n, pn, (pw[0], pw[1] + step * np.array([i, j, 0]), pw[2]), y), i, j)
+                    (
+                        energy(z_n, pn, (pw[0], pw[1] + step * np.array([i, j, 0]), pw[2]), views),
+                        i,
+                        j,
+                    )
                     for i in range(-3, 4)
                     for j in range(-6, 7)
                 )
@@ -418,13 +450,7 @@ def offset_ridge(scene: str, seed: int) -> None:
     (``1 + x^2 / f^2``); does the relation's minimum over both put the depth
     back where the truth is?
     """
-    cap = make_capture(
-        load_scene(scene),
-        config="narrow-wide",
-        seed=seed,
-        size=(370, 250),
-        protocol="unconstrained",
-    )
+    cap = unconstrained_capture(scene, seed)
     t, rig = cap.truth, cap.rig
     est = pipeline_method()(cap, Settings(seed=seed))
     f, base = rig.narrow.focal_px, rig.baseline[0]
@@ -437,16 +463,12 @@ def offset_ridge(scene: str, seed: int) -> None:
         dinv = dpx / (f * base)
         zn2 = 1.0 / np.clip(1.0 / z_n - dinv, 1e-3, None)
         zw2 = 1.0 / np.clip(1.0 / z_w - dinv, 1e-3, None)
-        yn2 = warp_across(warp_across(y_n, zw2, rig, "narrow"), zn2, rig, "wide")
-        fixed = LensBlur.from_rig(rt, "narrow", zn2, t.poses, t.mdf_narrow).forward(
-            warp_across(y_w, zn2, rig, "wide")
-        )
+        views = relation_views(y_n, y_w, zn2, zw2, rig)
+        op_n = LensBlur.from_rig(rt, "narrow", zn2, t.poses, t.mdf_narrow)
         best = (np.inf, 0)
         for pan in range(-10, 11):
-            op = LensBlur.from_rig(rt, "narrow", zn2, t.poses + [0, pan / f, 0], t.mdf_wide)
-            g = gradients((op.forward(yn2) - fixed).astype(np.float64))
-            e = sum(float(np.mean(x[BORDER:-BORDER, BORDER:-BORDER] ** 2)) for x in g)
-            best = min(best, (e, pan))
+            op_w = LensBlur.from_rig(rt, "narrow", zn2, t.poses + [0, pan / f, 0], t.mdf_wide)
+            best = min(best, (relation_energy(op_w, op_n, views), pan))
         rows.append((best[0], dpx, best[1]))
     e_min, d_min, p_min = min(rows)
     line = "; ".join(f"{d:+d}: {1e6 * e:.1f} (pan {p:+d})" for e, d, p in rows)
@@ -460,13 +482,7 @@ def offset_ridge(scene: str, seed: int) -> None:
 
 def cor_profile(scene: str, seed: int, blind: bool = False) -> None:
     """The relation's raw energy over candidate CORs: true MDFs and depth, or DL-BMD's."""
-    cap = make_capture(
-        load_scene(scene),
-        config="narrow-wide",
-        seed=seed,
-        size=(370, 250),
-        protocol="unconstrained",
-    )
+    cap = unconstrained_capture(scene, seed)
     t, rig = cap.truth, cap.rig
     z_n, z_w = (np.asarray(z, np.float64) for z in (t.depth_narrow, t.depth_wide))
     poses, w_n, w_w = t.poses, t.mdf_narrow, t.mdf_wide
@@ -474,40 +490,19 @@ def cor_profile(scene: str, seed: int, blind: bool = False) -> None:
         est = pipeline_method()(cap, Settings(seed=seed))
         z_n, z_w = (np.asarray(z, np.float64) for z in (est.depth_narrow, est.depth_wide))
         poses, w_n, w_w = (est.extra[k] for k in ("poses", "mdf_narrow", "mdf_wide"))
-    y_n = warp_across(warp_across(grey(cap.narrow), z_w, rig, "narrow"), z_n, rig, "wide")
-    y_w = warp_across(grey(cap.wide), z_n, rig, "wide")
-    cands = {"truth": t.cor, "origin": np.zeros(3)}
-    for axis, name in enumerate("xyz"):
-        for sign in (-1, 1):
-            cands[f"{name}{10 * sign:+d} cm"] = t.cor + 0.1 * sign * np.eye(3)[axis]
+    views = relation_views(grey(cap.narrow), grey(cap.wide), z_n, z_w, rig)
     energies = {}
-    for label, cor in cands.items():
+    for label, cor in candidate_cors(t.cor).items():
         r = rig.with_cor(cor)
-        res = LensBlur.from_rig(r, "narrow", z_n, poses, w_w).forward(y_n) - LensBlur.from_rig(
-            r, "narrow", z_n, poses, w_n
-        ).forward(y_w)
-        g = gradients(res.astype(np.float64))
-        energies[label] = 1e6 * sum(
-            float(np.mean(x[BORDER:-BORDER, BORDER:-BORDER] ** 2)) for x in g
-        )
-    order = sorted(energies, key=energies.get)
-    print(
-        f"{scene} seed {seed} (COR {np.round(t.cor, 2)} m): "
-        + "; ".join(f"{k} {v:.1f}" for k, v in energies.items())
-        + f"; the truth ranks {order.index('truth') + 1} of {len(order)}",
-        flush=True,
-    )
+        op_w = LensBlur.from_rig(r, "narrow", z_n, poses, w_w)
+        op_n = LensBlur.from_rig(r, "narrow", z_n, poses, w_n)
+        energies[label] = 1e6 * relation_energy(op_w, op_n, views)
+    print_ranking(f"{scene} seed {seed} (COR {np.round(t.cor, 2)} m): ", energies)
 
 
 def cor_profile_refit(scene: str, seed: int) -> None:
     """The relation's debiased energy, DL-BMD rerun with the COR held at each candidate."""
-    cap = make_capture(
-        load_scene(scene),
-        config="narrow-wide",
-        seed=seed,
-        size=(370, 250),
-        protocol="unconstrained",
-    )
+    cap = unconstrained_capture(scene, seed)
     t, rig = cap.truth, cap.rig
     sigma = t.info["noise_sigma_255"] / 255.0
     rng = np.random.default_rng(seed)
@@ -515,25 +510,16 @@ def cor_profile_refit(scene: str, seed: int) -> None:
         (rng.standard_normal(cap.narrow.shape[:2]), rng.standard_normal(cap.wide.shape[:2]))
         for _ in range(2)
     ]
-    cands = {"truth": t.cor, "origin": np.zeros(3)}
-    for axis, name in enumerate("xyz"):
-        for sign in (-1, 1):
-            cands[f"{name}{10 * sign:+d} cm"] = t.cor + 0.1 * sign * np.eye(3)[axis]
     energies = {}
-    for label, cor in cands.items():
+    for label, cor in candidate_cors(t.cor).items():
         r = rig.with_cor(cor)
         res = deblur(cap.narrow, cap.wide, r, settings=Settings(seed=seed))
         z_n, z_w = (np.asarray(z, np.float64) for z in (res.depth_narrow, res.depth_wide))
-        ops = [
-            LensBlur.from_rig(r, "narrow", z_n, res.poses, w)
-            for w in (res.mdf_wide, res.mdf_narrow)
-        ]
+        op_w = LensBlur.from_rig(r, "narrow", z_n, res.poses, res.mdf_wide)
+        op_n = LensBlur.from_rig(r, "narrow", z_n, res.poses, res.mdf_narrow)
 
-        def energy(a, c, ops=ops, z_n=z_n, z_w=z_w):
-            a = warp_across(warp_across(a, z_w, rig, "narrow"), z_n, rig, "wide")
-            r = ops[0].forward(a) - ops[1].forward(warp_across(c, z_n, rig, "wide"))
-            g = gradients(r.astype(np.float64))
-            return sum(float(np.mean(x[BORDER:-BORDER, BORDER:-BORDER] ** 2)) for x in g)
+        def energy(a, c, op_w=op_w, op_n=op_n, z_n=z_n, z_w=z_w):
+            return relation_energy(op_w, op_n, relation_views(a, c, z_n, z_w, rig))
 
         e = energy(grey(cap.narrow), grey(cap.wide))
         e0 = np.mean(
@@ -543,12 +529,9 @@ def cor_profile_refit(scene: str, seed: int) -> None:
             ]
         )
         energies[label] = 1e6 * (e - e0)
-    order = sorted(energies, key=energies.get)
-    print(
-        f"{scene} seed {seed} (COR {np.round(t.cor, 2)} m), DL-BMD refitted at each COR: "
-        + "; ".join(f"{k} {v:.1f}" for k, v in energies.items())
-        + f"; the truth ranks {order.index('truth') + 1} of {len(order)}",
-        flush=True,
+    print_ranking(
+        f"{scene} seed {seed} (COR {np.round(t.cor, 2)} m), DL-BMD refitted at each COR: ",
+        energies,
     )
 
 
